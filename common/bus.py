@@ -1,0 +1,188 @@
+"""Zenoh session helpers: the only module besides service shells that talks Zenoh.
+
+Facts measured on this machine shape the defaults (DESIGN.md, last section):
+listeners pinned to loopback, multicast scouting off, a 1 s lease so a cut
+link is noticed, DROP congestion control on control-loop keys, sessions
+closed explicitly, and children started with subprocess, never fork.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable, Literal, TypeVar
+
+import msgspec
+import zenoh
+
+from common import schemas
+
+T = TypeVar("T", bound=msgspec.Struct)
+
+
+class BusConfig(msgspec.Struct, frozen=True):
+    """How a process joins the Zenoh network (a deployment descriptor's [bus])."""
+
+    mode: Literal["peer", "client", "router"] = "peer"
+    connect: list[str] = []
+    listen: list[str] = ["tcp/127.0.0.1:0"]
+    lease_ms: int = msgspec.field(default=1000)
+    multicast_scouting: bool = False
+
+    def __post_init__(self) -> None:
+        if not 100 <= self.lease_ms <= 60_000:
+            raise ValueError(f"lease_ms={self.lease_ms} must be in [100, 60000]")
+        if self.mode == "client" and not self.connect:
+            raise ValueError("mode 'client' needs at least one connect endpoint")
+
+
+def zenoh_config(cfg: BusConfig) -> zenoh.Config:
+    conf = zenoh.Config()
+    conf.insert_json5("mode", msgspec.json.encode(cfg.mode).decode())
+    conf.insert_json5("connect/endpoints", msgspec.json.encode(cfg.connect).decode())
+    if cfg.mode != "client":
+        conf.insert_json5("listen/endpoints", msgspec.json.encode(cfg.listen).decode())
+    conf.insert_json5("scouting/multicast/enabled", "true" if cfg.multicast_scouting else "false")
+    conf.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+    # Keep-alives several times per lease so a live but idle link never expires.
+    conf.insert_json5("transport/link/tx/keep_alive", "4")
+    return conf
+
+
+class Bus:
+    """A Zenoh session plus the few patterns every service uses.
+
+    Subscriptions decode with the message's schema; a malformed sample is
+    dropped and logged with the key and the error, and the callback never
+    sees it, so a bad peer cannot crash a service.
+    """
+
+    def __init__(self, cfg: BusConfig, log) -> None:
+        self.cfg = cfg
+        self.log = log
+        self.session = zenoh.open(zenoh_config(cfg))
+        self._entities: list = []
+        self._lock = threading.Lock()
+        self.dropped: dict[str, int] = {}
+
+    # -- publish ---------------------------------------------------------
+    def publisher(self, key: str, *, control_loop: bool = True, express: bool = False):
+        pub = self.session.declare_publisher(
+            key,
+            congestion_control=zenoh.CongestionControl.DROP if control_loop else zenoh.CongestionControl.BLOCK,
+            priority=zenoh.Priority.REAL_TIME if express else zenoh.Priority.DATA,
+            express=express,
+        )
+        self._entities.append(pub)
+        return Publisher(pub)
+
+    # -- subscribe -------------------------------------------------------
+    def subscribe(self, key: str, type_: type[T], callback: Callable[[T], None]):
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                msg = schemas.decode(sample.payload.to_bytes(), type_)
+            except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                self._count_drop(str(sample.key_expr))
+                self.log.warning("message_dropped", key=str(sample.key_expr), schema=type_.__name__, error=str(exc))
+                return
+            try:
+                callback(msg)
+            except Exception:  # a handler bug must not kill the subscriber thread
+                self.log.exception("handler_failed", key=str(sample.key_expr))
+
+        sub = self.session.declare_subscriber(key, on_sample)
+        self._entities.append(sub)
+        return sub
+
+    def subscribe_raw(self, key: str, callback: Callable[[zenoh.Sample], None]):
+        sub = self.session.declare_subscriber(key, callback)
+        self._entities.append(sub)
+        return sub
+
+    def _count_drop(self, key: str) -> None:
+        with self._lock:
+            self.dropped[key] = self.dropped.get(key, 0) + 1
+
+    # -- liveliness --------------------------------------------------------
+    def declare_alive(self, key: str):
+        token = self.session.liveliness().declare_token(key)
+        self._entities.append(token)
+        return token
+
+    def watch_alive(self, key_expr: str, callback: Callable[[str, bool], None]):
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.kind == zenoh.SampleKind.PUT)
+
+        sub = self.session.liveliness().declare_subscriber(key_expr, on_sample, history=True)
+        self._entities.append(sub)
+        return sub
+
+    def alive_now(self, key_expr: str, timeout_s: float = 1.0) -> list[str]:
+        replies = self.session.liveliness().get(key_expr, timeout=timeout_s)
+        return sorted(str(r.ok.key_expr) for r in replies if r.ok is not None)
+
+    # -- queries -----------------------------------------------------------
+    def queryable(self, key: str, req_type: type[T], handler: Callable[[T], msgspec.Struct], err_type=None):
+        """Serve `key`: decode the body as `req_type`, reply with the handler's Struct.
+
+        A malformed request gets an error reply naming what is wrong.
+        """
+
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                body = query.payload.to_bytes() if query.payload is not None else b""
+                req = schemas.decode(body, req_type)
+            except (msgspec.DecodeError, msgspec.ValidationError) as exc:
+                self.log.warning("query_rejected", key=key, error=str(exc))
+                query.reply_err(f"malformed {req_type.__name__}: {exc}".encode())
+                return
+            try:
+                reply = handler(req)
+            except Exception as exc:
+                self.log.exception("query_failed", key=key)
+                query.reply_err(f"{type(exc).__name__}: {exc}".encode())
+                return
+            query.reply(key, schemas.encode(reply))
+
+        q = self.session.declare_queryable(key, on_query)
+        self._entities.append(q)
+        return q
+
+    def request(self, key: str, body: msgspec.Struct, reply_type: type[T], timeout_s: float = 5.0) -> T:
+        """One query, one reply; raises RequestError when nobody answers or the answer is an error."""
+        replies = self.session.get(key, payload=schemas.encode(body), timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is not None:
+                return schemas.decode(reply.ok.payload.to_bytes(), reply_type)
+            raise RequestError(f"{key}: {reply.err.payload.to_bytes().decode(errors='replace')}")
+        raise RequestError(f"{key}: no reply within {timeout_s} s")
+
+    # -- lifetime ----------------------------------------------------------
+    def close(self) -> None:
+        for ent in reversed(self._entities):
+            try:
+                ent.undeclare()
+            except Exception:
+                pass
+        self._entities.clear()
+        if not self.session.is_closed():
+            self.session.close()
+
+
+class RequestError(RuntimeError):
+    pass
+
+
+class Publisher:
+    """Encodes a Struct and puts it; counts what it sent (recorder cross-check)."""
+
+    def __init__(self, pub) -> None:
+        self._pub = pub
+        self.sent = 0
+
+    def put(self, msg: msgspec.Struct) -> None:
+        self._pub.put(schemas.encode(msg))
+        self.sent += 1
+
+    def put_bytes(self, data: bytes) -> None:
+        self._pub.put(data)
+        self.sent += 1

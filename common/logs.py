@@ -1,0 +1,39 @@
+"""structlog set-up, once per process: JSON lines on stderr.
+
+Zenoh callbacks run on their own threads, where structlog contextvars do not
+reach (DESIGN.md), so the service and vehicle are bound on the logger itself.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+
+import structlog
+
+_configured = False
+
+
+def configure(level: str = "info") -> None:
+    global _configured
+    if _configured:
+        return
+    structlog.configure(
+        processors=[
+            structlog.processors.add_log_level,
+            structlog.processors.TimeStamper(fmt="iso", utc=True),
+            structlog.processors.format_exc_info,
+            structlog.processors.JSONRenderer(),
+        ],
+        wrapper_class=structlog.make_filtering_bound_logger(logging.getLevelNamesMapping()[level.upper()]),
+        logger_factory=structlog.PrintLoggerFactory(file=sys.stderr),
+        cache_logger_on_first_use=False,
+    )
+    _configured = True
+
+
+def get(service: str, vehicle: str | None = None, **bound):
+    log = structlog.get_logger().bind(service=service, **bound)
+    if vehicle is not None:
+        log = log.bind(vehicle=vehicle)
+    return log

@@ -1,0 +1,83 @@
+"""The one way a service process starts, runs and stops.
+
+`run(name, build, argv)` parses the common flags, configures logging, opens
+the bus, builds the service (one core per vehicle in fleet mode), declares
+`fleet/{vehicle}/alive/{name}` for every vehicle, and waits for SIGINT or
+SIGTERM; then it stops the service and closes the session (a process that
+never closes its session does not exit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Callable, Protocol
+
+from common import keys, logs
+from common.bus import Bus, BusConfig
+from common.config import ConfigError
+
+
+class Service(Protocol):
+    def start(self) -> None: ...
+    def stop(self) -> None: ...
+
+
+def common_args(name: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=f"python -m services.{name}", description=f"steerstack {name} service")
+    p.add_argument("--vehicle", action="append", required=True, help="vehicle id; repeat for fleet mode")
+    p.add_argument("--scenario", type=Path, help="scenario TOML (world, vehicle, mission)")
+    p.add_argument("--mode", choices=["peer", "client"], default="peer")
+    p.add_argument("--connect", action="append", default=[], help="Zenoh endpoint, e.g. tcp/127.0.0.1:7447")
+    p.add_argument("--listen", action="append", default=[], help="Zenoh listen endpoint (default tcp/127.0.0.1:0)")
+    p.add_argument("--lease-ms", type=int, default=1000)
+    p.add_argument("--log-level", default="info", choices=["debug", "info", "warning", "error"])
+    return p
+
+
+def run(
+    name: str,
+    build: Callable[[Bus, argparse.Namespace], Service],
+    argv: list[str] | None = None,
+    parser: argparse.ArgumentParser | None = None,
+) -> int:
+    args = (parser or common_args(name)).parse_args(argv)
+    logs.configure(args.log_level)
+    log = logs.get(name)
+    for v in args.vehicle:
+        keys.check_id(v)
+    try:
+        cfg = BusConfig(
+            mode=args.mode,
+            connect=args.connect,
+            listen=args.listen or ["tcp/127.0.0.1:0"],
+            lease_ms=args.lease_ms,
+        )
+    except ValueError as exc:
+        print(f"{name}: bad bus configuration: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    bus = Bus(cfg, log)
+    try:
+        try:
+            service = build(bus, args)
+        except ConfigError as exc:
+            print(f"{name}: configuration error: {exc}", file=sys.stderr)
+            log.error("config_error", error=str(exc))
+            return 2
+        service.start()
+        for v in args.vehicle:
+            bus.declare_alive(keys.alive(v, name))
+        log.info("started", vehicles=args.vehicle)
+        while not stop.wait(0.2):
+            pass
+        log.info("stopping")
+        service.stop()
+        return 0
+    finally:
+        bus.close()

@@ -1,0 +1,182 @@
+"""Scenario files: world, vehicle, start, mission, dynamic actors, noise.
+
+The format is documented in `scenarios/README.md`; this module is its
+validator. Coordinates are ENU metres, headings radians. A file that does not
+validate fails at load with the field path and the allowed range.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
+
+from common.config import ConfigError, load_toml
+from common.vehicle import VehicleProfile, load_vehicle
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+Point = tuple[float, float]
+Pos = Annotated[float, Meta(gt=0.0)]
+
+
+class Circle(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    x: float
+    y: float
+    radius_m: Pos
+
+
+class Polygon(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A simple polygon, vertices in order (either winding)."""
+
+    points: list[Point]
+
+    def __post_init__(self) -> None:
+        if len(self.points) < 3:
+            raise ValueError(f"a polygon needs >= 3 points, got {len(self.points)}")
+
+
+class OccupancyGrid(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """An occupancy grid file (.npy of 0..1 or 0..255, or binary .pgm); row 0 is the south edge."""
+
+    file: str  # relative to the scenario file
+    resolution_m: Pos
+    origin: Point  # ENU of the south-west corner of cell (0, 0)
+    occupied_threshold: Annotated[float, Meta(gt=0.0, le=1.0)] = 0.5
+
+
+class World(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    bounds: tuple[float, float, float, float]  # xmin, ymin, xmax, ymax; outside is obstacle
+    circles: list[Circle] = []
+    polygons: list[Polygon] = []
+    grid: OccupancyGrid | None = None
+
+    def __post_init__(self) -> None:
+        xmin, ymin, xmax, ymax = self.bounds
+        if not (xmax > xmin and ymax > ymin):
+            raise ValueError(f"bounds {self.bounds} must be (xmin, ymin, xmax, ymax) with xmax > xmin, ymax > ymin")
+
+
+class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    x: float
+    y: float
+    psi: float
+    v: float = 0.0
+
+
+class Mission(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Waypoints as [x, y] or [x, y, psi]; `directions[i]` (+1/-1) is the leg ending at waypoint i."""
+
+    waypoints: list[list[float]]
+    directions: list[int] = []
+    context: str = "open_area_following"
+    strategy: str = "waypoints"
+
+    def __post_init__(self) -> None:
+        if not self.waypoints:
+            raise ValueError("mission.waypoints must not be empty")
+        for i, w in enumerate(self.waypoints):
+            if len(w) not in (2, 3):
+                raise ValueError(f"mission.waypoints[{i}] must be [x, y] or [x, y, psi], got {w}")
+        if self.directions and len(self.directions) != len(self.waypoints):
+            raise ValueError(
+                f"mission.directions has {len(self.directions)} entries, waypoints {len(self.waypoints)}"
+            )
+        for i, d in enumerate(self.directions):
+            if d not in (1, -1):
+                raise ValueError(f"mission.directions[{i}]={d} must be +1 or -1")
+
+
+class Actor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """A scripted dynamic actor moving along `path` at `speed_mps` from `start_time_s`."""
+
+    id: str
+    kind: Literal["pedestrian", "vehicle", "animal", "other"]
+    radius_m: Pos
+    path: list[Point]
+    speed_mps: Annotated[float, Meta(ge=0.0, le=30.0)]
+    start_time_s: Annotated[float, Meta(ge=0.0)] = 0.0
+    loop: bool = False
+    # Seeds may jitter the start time by up to this much (evaluation).
+    start_jitter_s: Annotated[float, Meta(ge=0.0)] = 0.0
+
+    def __post_init__(self) -> None:
+        if len(self.path) < 1:
+            raise ValueError(f"actor {self.id!r}: path needs at least one point")
+
+
+class Noise(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Localization noise. `indoor` ~0.1 m; `gnss` 1-3 m with a slowly drifting bias."""
+
+    profile: Literal["none", "indoor", "gnss", "custom"] = "none"
+    sigma_xy_m: Annotated[float, Meta(ge=0.0, le=10.0)] = 0.0
+    sigma_psi_rad: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.0
+    sigma_v_mps: Annotated[float, Meta(ge=0.0, le=2.0)] = 0.0
+    bias_xy_m: Annotated[float, Meta(ge=0.0, le=10.0)] = 0.0
+    bias_tau_s: Annotated[float, Meta(gt=0.0)] = 30.0
+    perception_sigma_m: Annotated[float, Meta(ge=0.0, le=2.0)] = 0.0
+
+
+class Perception(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    range_m: Annotated[float, Meta(gt=0.0, le=200.0)] = 20.0
+    rate_hz: Annotated[float, Meta(gt=0.0, le=50.0)] = 10.0
+
+
+class Scenario(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    name: str
+    vehicle: str  # profile name (common/vehicles) or a path to a profile TOML
+    world: World
+    start: Start
+    mission: Mission
+    description: str = ""
+    actors: list[Actor] = []
+    noise: Noise = Noise()
+    perception: Perception = Perception()
+    time_limit_s: Annotated[float, Meta(gt=0.0, le=3600.0)] = 120.0
+    sdf_resolution_m: Annotated[float, Meta(ge=0.02, le=1.0)] = 0.2
+    sdf_size_cells: Annotated[int, Meta(ge=16, le=1024)] = 200
+    inflation_m: Annotated[float, Meta(ge=0.0, le=10.0)] = 0.5
+    expect_ebrake: bool = False  # the scenario must trigger the emergency brake
+    # Where the scenario file lives (set by load_scenario; resolves grid files).
+    source: str = ""
+
+    def vehicle_profile(self) -> VehicleProfile:
+        ref = self.vehicle
+        if ref.endswith(".toml") and self.source:
+            ref = str(Path(self.source).parent / ref)
+        return load_vehicle(ref)
+
+
+NOISE_PRESETS = {
+    "none": dict(sigma_xy_m=0.0, sigma_psi_rad=0.0, sigma_v_mps=0.0, bias_xy_m=0.0),
+    "indoor": dict(sigma_xy_m=0.03, sigma_psi_rad=0.01, sigma_v_mps=0.01, bias_xy_m=0.05),
+    "gnss": dict(sigma_xy_m=0.3, sigma_psi_rad=0.02, sigma_v_mps=0.05, bias_xy_m=1.5),
+}
+
+
+def available() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve_path(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml":
+        return p
+    p = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not p.exists():
+        raise ConfigError(f"scenario {name_or_path!r} not found; known: {', '.join(available())}")
+    return p
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load by name (`warehouse_aisle`) or path; applies the noise preset and checks the vehicle."""
+    path = resolve_path(name_or_path)
+    sc = load_toml(path, Scenario)
+    noise = sc.noise
+    if noise.profile in NOISE_PRESETS:
+        noise = msgspec.structs.replace(noise, **NOISE_PRESETS[noise.profile])
+    sc = msgspec.structs.replace(sc, noise=noise, source=str(path.resolve()))
+    sc.vehicle_profile()  # fail at load if the profile is missing or invalid
+    return sc

@@ -1,0 +1,346 @@
+"""Every wire message of steerstack, as frozen msgspec Structs.
+
+One source of truth for the wire (STYLE.md habit 4). Each message carries a
+`Header`: vehicle id, a per-publisher sequence number, the source stamp in ns
+(the stamp is set where the data is produced, never on arrival) and the schema
+version. Evolve the msgspec way: append fields with defaults, never change a
+type; readers ignore unknown fields (msgspec's default).
+
+Units are SI and in the field names where they are not obvious; angles are
+radians, ENU frame, heading `psi` counter-clockwise from +x (east).
+
+Encoding: msgspec JSON (`encode` / `decode` below). Large arrays (the SDF
+tile) travel as a raw `bytes` field with shape and dtype beside it.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import msgspec
+from msgspec import Meta
+
+SCHEMA_VERSION = 1
+
+Finite = Annotated[float, Meta(description="finite float")]
+NonNeg = Annotated[float, Meta(ge=0.0)]
+Unit = Annotated[float, Meta(ge=0.0, le=1.0)]
+
+
+class Header(msgspec.Struct, frozen=True, forbid_unknown_fields=False):
+    vehicle: str
+    seq: Annotated[int, Meta(ge=0)]
+    stamp_ns: Annotated[int, Meta(ge=0)]
+    schema_version: int = SCHEMA_VERSION
+
+
+# --- vehicle (localization, perception, ground truth) -----------------------
+
+
+class VehicleState(msgspec.Struct, frozen=True):
+    """Localization output: rear-axle pose, signed speed, steering angle."""
+
+    header: Header
+    x: float
+    y: float
+    psi: float
+    v: float  # m/s, negative when reversing
+    delta: float  # rad, front-wheel steering angle
+
+
+class Obstacle(msgspec.Struct, frozen=True):
+    """A perceived obstacle as a disk (pedestrians, vehicles, poles)."""
+
+    id: str
+    kind: str  # "pedestrian" | "vehicle" | "static" | ...
+    x: float
+    y: float
+    radius_m: NonNeg
+    vx: float = 0.0
+    vy: float = 0.0
+
+
+class PerceivedObstacles(msgspec.Struct, frozen=True):
+    header: Header
+    obstacles: list[Obstacle] = []
+    sensor_range_m: NonNeg = 0.0
+
+
+class GroundTruth(msgspec.Struct, frozen=True):
+    """The simulator's true state, for evaluation only (never a planner input)."""
+
+    header: Header
+    x: float
+    y: float
+    psi: float
+    v: float
+    delta: float
+    collision: bool
+    min_clearance_m: float  # true footprint to nearest true obstacle
+    distance_travelled_m: NonNeg = 0.0
+    sim_time_s: NonNeg = 0.0
+
+
+# --- global planner ---------------------------------------------------------
+
+
+class GlobalPath(msgspec.Struct, frozen=True):
+    """Dense global path, one entry per waypoint (<= 0.25 m spacing).
+
+    `psi` is the vehicle's body heading at the waypoint: on a reverse segment
+    (direction -1) it points opposite to the direction of travel.
+    """
+
+    header: Header
+    route_id: str
+    revision: int
+    x: list[float]
+    y: list[float]
+    psi: list[float]
+    v_max: list[float]  # m/s, speed limit magnitude at each waypoint
+    kappa: list[float]  # 1/m, signed curvature
+    direction: list[int]  # +1 forward, -1 reverse
+    segment_id: list[int]
+    strategy: str = "waypoints"
+
+
+class Pose2D(msgspec.Struct, frozen=True):
+    x: float
+    y: float
+    psi: float | None = None  # None: heading follows the route
+
+
+class PlanRequest(msgspec.Struct, frozen=True):
+    """Body of the global planner's `plan` query."""
+
+    vehicle: str
+    route_id: str
+    start: Pose2D
+    waypoints: list[Pose2D]
+    strategy: str = "waypoints"
+    # Optional per-waypoint direction (+1/-1) of the leg that ends there.
+    directions: list[int] = []
+    v_max_mps: float | None = None
+
+
+class PlanReply(msgspec.Struct, frozen=True):
+    ok: bool
+    reason: str = ""
+    path: GlobalPath | None = None
+
+
+# --- threat assessment ------------------------------------------------------
+
+
+class SdfTile(msgspec.Struct, frozen=True):
+    """Vehicle-centred cost tile: 0.0 free .. 1.0 obstacle (paper VI-A).
+
+    Row 0 is the northern edge (pixel y grows southwards, as in VI-A).
+    `data` is row-major `dtype` of `rows * cols` cells.
+    """
+
+    header: Header
+    center_x: float  # ENU position the tile is centred on
+    center_y: float
+    resolution_m: Annotated[float, Meta(gt=0.0)]
+    rows: Annotated[int, Meta(ge=1)]
+    cols: Annotated[int, Meta(ge=1)]
+    data: bytes
+    dtype: Literal["float32"] = "float32"
+    state_seq: int = -1  # the VehicleState it was centred on
+
+
+class ThreatAssessment(msgspec.Struct, frozen=True):
+    header: Header
+    severity: Unit  # s in [0, 1] (paper V-D)
+    danger: bool  # a danger-level obstacle caps d_eff (paper V-B)
+    forward_distance_m: float | None = None  # to the nearest corridor obstacle
+    emergency: bool = False
+    obstacle_id: str = ""
+    state_seq: int = -1
+
+
+class EmergencyBrake(msgspec.Struct, frozen=True):
+    """The emergency flag on its own key: on change, and as a heartbeat while set."""
+
+    header: Header
+    active: bool
+    reason: str = ""
+    forward_distance_m: float | None = None
+
+
+# --- mission manager --------------------------------------------------------
+
+
+class PlannerCommand(msgspec.Struct, frozen=True):
+    """The mission manager's order to the local planner (latest wins)."""
+
+    header: Header
+    active: bool
+    context: str = "open_area_following"
+    route_id: str = ""
+    mission_id: str = ""
+
+
+class MissionRequest(msgspec.Struct, frozen=True):
+    """Body of the mission manager's `command` query."""
+
+    action: Literal["start", "pause", "resume", "abort", "status"]
+    mission_id: str = ""
+    waypoints: list[Pose2D] = []
+    directions: list[int] = []
+    context: str = "open_area_following"
+    strategy: str = "waypoints"
+
+
+class MissionReply(msgspec.Struct, frozen=True):
+    ok: bool
+    state: str
+    reason: str = ""
+
+
+class MissionState(msgspec.Struct, frozen=True):
+    header: Header
+    state: str  # top-level: IDLE, PLANNING, EXECUTING, PAUSED, COMPLETED, FAILED, EMERGENCY_STOP
+    substate: str = ""
+    mission_id: str = ""
+    reason: str = ""
+    progress: Unit = 0.0
+
+
+# --- local planner ----------------------------------------------------------
+
+
+class InputRefs(msgspec.Struct, frozen=True):
+    """Sequence numbers of the inputs one trajectory was computed from (-1: none)."""
+
+    state_seq: int = -1
+    path_seq: int = -1
+    sdf_seq: int = -1
+    threat_seq: int = -1
+    command_seq: int = -1
+    ebrake_seq: int = -1
+
+
+class Trajectory(msgspec.Struct, frozen=True):
+    """Time-indexed trajectory (paper I). Point 0 is one step ahead: the
+    controller's immediate command; t is relative to `cycle_time_ns`."""
+
+    header: Header
+    cycle_time_ns: int
+    x: list[float]
+    y: list[float]
+    psi: list[float]
+    v: list[float]
+    delta: list[float]
+    t: list[float]
+    source: Literal["optimizer", "stop", "ebrake"]
+    reason: str = ""
+    inputs: InputRefs = InputRefs()
+
+
+class CandidateCosts(msgspec.Struct, frozen=True):
+    goal: list[float]
+    heading: list[float]
+    path: list[float]
+    obs: list[float]
+    total: list[float]
+    feasible: list[bool]
+    steer_rate: list[float]
+
+
+class Completion(msgspec.Struct, frozen=True):
+    score: float
+    rule_stopped_near: float
+    rule_passed_goal: float
+    rule_very_near: float
+    near_goal: float
+    very_near_goal: float
+    stopped: float
+    high_progress: float
+    passed_goal: bool
+    completed: bool
+
+
+class PlannerStatus(msgspec.Struct, frozen=True):
+    header: Header
+    cycle_time_ns: int
+    active: bool
+    reason: str
+    source: str
+    stage_ns: list[int]  # wall time per stage 1..7 (diagnostic, not replayed)
+    chosen: int
+    n_feasible: int
+    candidates: CandidateCosts | None = None
+    completion: Completion | None = None
+    progress: float = 0.0
+    pointer: int = 0
+    lateral_deviation_m: float = 0.0
+    lookahead_m: float = 0.0
+    d_eff_m: float = 0.0
+    zone: str = ""
+    v_target_mps: float = 0.0
+    direction: int = 1
+    sigma: float = 0.0
+    inputs: InputRefs = InputRefs()
+
+
+# --- encoding ---------------------------------------------------------------
+
+_encoder = msgspec.json.Encoder()
+
+
+def encode(msg: msgspec.Struct) -> bytes:
+    return _encoder.encode(msg)
+
+
+_decoders: dict[type, msgspec.json.Decoder] = {}
+
+
+def decode(data: bytes, type_: type[msgspec.Struct]):
+    """Decode and validate; raises msgspec.ValidationError / DecodeError."""
+    dec = _decoders.get(type_)
+    if dec is None:
+        dec = _decoders[type_] = msgspec.json.Decoder(type_)
+    return dec.decode(data)
+
+
+#: Every message type, by name (schemas export, recorder, replay).
+MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
+    t.__name__: t
+    for t in (
+        VehicleState,
+        PerceivedObstacles,
+        GroundTruth,
+        GlobalPath,
+        PlanRequest,
+        PlanReply,
+        SdfTile,
+        ThreatAssessment,
+        EmergencyBrake,
+        PlannerCommand,
+        MissionRequest,
+        MissionReply,
+        MissionState,
+        Trajectory,
+        PlannerStatus,
+    )
+}
+
+
+def json_schema(type_: type[msgspec.Struct]) -> dict:
+    """JSON Schema with the root object inline (Foxglove does not follow a root $ref)."""
+    schema = msgspec.json.schema(type_)
+    ref = schema.get("$ref")
+    if ref:
+        name = ref.rsplit("/", 1)[-1]
+        defs = schema.get("$defs", {})
+        root = dict(defs[name])
+        rest = {k: v for k, v in defs.items() if k != name}
+        if rest:
+            root["$defs"] = rest
+        # Inner refs may point at the root itself: keep it reachable.
+        root.setdefault("$defs", {})[name] = defs[name]
+        schema = root
+    schema["title"] = type_.__name__
+    return schema
