@@ -1,0 +1,362 @@
+"""The planning cycle: seven stages in sequence (paper I), as a pure function.
+
+    Planner(params).step(state, inputs, cycle_time_ns) -> (PlanOutput, state')
+
+`PlannerState` is the only thing carried between cycles (pointer, progress,
+active direction, cusp hysteresis, completion latch). The `Planner` object
+holds only derived, deterministic caches (footprint grid, prepared path,
+workspace arrays), so the same inputs give bit-identical outputs. The stage
+clock is injected and its readings are diagnostics only.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+
+from services.local_planner.core import kernels
+from services.local_planner.core.candidates import shaped_rates, steering_rate_bound
+from services.local_planner.core.completion import CompletionResult, evaluate_completion, is_behind, progress_metric
+from services.local_planner.core.cost import Costs, evaluate_costs
+from services.local_planner.core.footprint import Footprint, vehicle_footprint
+from services.local_planner.core.inputs import PathIn, PlannerInputs, VehicleStateIn
+from services.local_planner.core.longitudinal import (
+    braking_zone,
+    curvature_speed_limits,
+    effective_distance,
+    severity_modulation,
+    speed_profile,
+)
+from services.local_planner.core.lookahead import LookaheadGoal, lookahead_distance, lookahead_goal
+from services.local_planner.core.params import PlannerParams
+from services.local_planner.core.path import PathError, PreparedPath, prepare_path
+from services.local_planner.core.reference import Reference, reference_trajectory
+from services.local_planner.core.tracking import advance_pointer, initial_pointer, lateral_deviation
+
+# Reasons a cycle publishes a stop trajectory (the shell adds stale_* / no_sdf).
+REASON_INACTIVE = "inactive"
+REASON_NO_PATH = "no_path"
+REASON_INVALID_PATH = "invalid_path"
+REASON_NO_SDF = "no_sdf"
+REASON_INVALID_SDF = "invalid_sdf"
+REASON_NO_STATE = "no_state"
+REASON_INVALID_STATE = "invalid_state"
+REASON_EMERGENCY = "emergency_brake"
+REASON_NO_FEASIBLE = "no_feasible_trajectory"
+REASON_COMPLETED = "completed"
+
+
+@dataclass(frozen=True)
+class PlannerState:
+    route_id: str = ""
+    revision: int = -1
+    pointer: int = 0
+    progress: float = 0.0  # rho_track, monotone (VIII-B)
+    direction: int = 1  # active direction of travel
+    cusp_cycles: int = 0  # consecutive cycles stopped at the cusp (hysteresis)
+    completed: bool = False
+    cycles: int = 0
+
+
+@dataclass(frozen=True)
+class TrajectoryOut:
+    """Points k = 1..N (point 0 is one step ahead of the state); t relative to the cycle [s]."""
+
+    x: np.ndarray
+    y: np.ndarray
+    psi: np.ndarray
+    v: np.ndarray
+    delta: np.ndarray
+    t: np.ndarray
+    source: str  # "optimizer" | "stop" | "ebrake"
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class CandidateTable:
+    rates: np.ndarray
+    status: np.ndarray  # kernels.STATUS_*
+    sum_e: np.ndarray
+    c_max: np.ndarray
+    i_max: np.ndarray
+    costs: Costs
+    # Rollout points of every candidate, (Nc, N+1), for display; None unless kept.
+    x: np.ndarray | None = None
+    y: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    stage_ns: tuple[int, ...] = (0,) * 7
+    pointer: int = 0
+    lateral_deviation_m: float = 0.0
+    lookahead_m: float = 0.0
+    goal: LookaheadGoal | None = None
+    d_eff_m: float = 0.0
+    zone: str = ""
+    v_target_mps: float = 0.0
+    u_max_radps: float = 0.0
+    direction: int = 1
+    n_steps: int = 0
+    reference: Reference | None = None
+    candidates: CandidateTable | None = None
+    chosen: int = -1
+    n_feasible: int = 0
+    completion: CompletionResult | None = None
+    progress: float = 0.0
+
+
+@dataclass(frozen=True)
+class PlanOutput:
+    trajectory: TrajectoryOut
+    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+
+
+def hold_trajectory(state: VehicleStateIn | None, n_points: int, dt: float, source: str, reason: str,
+                    delta_max: float) -> TrajectoryOut:
+    """Zero velocity at the current pose, steering held (DESIGN.md: stop keeps delta)."""
+    x, y, psi, d = (0.0, 0.0, 0.0, 0.0) if state is None else (state.x, state.y, state.psi, state.delta)
+    if not all(math.isfinite(a) for a in (x, y, psi, d)):
+        x, y, psi, d = 0.0, 0.0, 0.0, 0.0
+    d = min(max(d, -delta_max), delta_max)
+    ones = np.ones(n_points)
+    return TrajectoryOut(
+        x * ones, y * ones, psi * ones, np.zeros(n_points), d * ones,
+        dt * np.arange(1, n_points + 1, dtype=np.float64), source, reason,
+    )
+
+
+def emergency_trajectory(state: VehicleStateIn | None, params: PlannerParams) -> TrajectoryOut:
+    """The e-brake bypass: no optimization, zero velocity at once (paper I)."""
+    o = params.optimizer
+    return hold_trajectory(state, o.stop_points, o.dt_s, "ebrake", REASON_EMERGENCY, params.vehicle.max_steer_rad)
+
+
+class _Workspace:
+    """Preallocated kernel outputs, grown on demand (no effect on results).
+
+    Flat buffers viewed as C-contiguous (Nc, N+1) arrays: a strided view
+    would be a new numba type and compile inside a cycle.
+    """
+
+    def __init__(self) -> None:
+        self._cap = (0, 0)
+        self._tile_shape = (0, 0)
+
+    def views(self, n_c: int, n_pts: int):
+        if self._cap[0] < n_c or self._cap[1] < n_c * n_pts:
+            self._cap = (max(n_c, self._cap[0]), max(n_c * n_pts, self._cap[1]))
+            self._traj = [np.empty(self._cap[1]) for _ in range(4)]
+            self._vec = [np.empty(self._cap[0]) for _ in range(3)] + [np.empty(self._cap[0], np.int64) for _ in range(2)]
+        traj = [b[: n_c * n_pts].reshape(n_c, n_pts) for b in self._traj]
+        vec = [b[:n_c] for b in self._vec]
+        return traj, vec
+
+    def sat(self, rows: int, cols: int) -> np.ndarray:
+        if self._tile_shape != (rows, cols):
+            self._tile_shape = (rows, cols)
+            self._sat = np.empty((rows + 1, cols + 1), np.int32)
+        return self._sat
+
+
+class Planner:
+    def __init__(self, params: PlannerParams, *, keep_rollouts: bool = False, warm: bool = True) -> None:
+        self.params = params
+        self.keep_rollouts = keep_rollouts
+        self._footprints: dict[float, Footprint] = {}
+        self._prepared: tuple[PathIn, PreparedPath] | None = None
+        self._ws = _Workspace()
+        if warm:
+            kernels.warm_up()  # no compilation ever happens inside a cycle
+
+    # -- helpers -----------------------------------------------------------
+    def footprint(self, resolution_m: float) -> Footprint:
+        fp = self._footprints.get(resolution_m)
+        if fp is None:
+            fp = self._footprints[resolution_m] = vehicle_footprint(self.params.vehicle, resolution_m)
+        return fp
+
+    def prepared(self, path: PathIn) -> PreparedPath:
+        if self._prepared is None or self._prepared[0] is not path:
+            self._prepared = (path, prepare_path(path))
+        return self._prepared[1]
+
+    def _stop(self, state: VehicleStateIn | None, st: PlannerState, reason: str, source: str = "stop",
+              diag: Diagnostics | None = None) -> tuple[PlanOutput, PlannerState]:
+        o = self.params.optimizer
+        traj = hold_trajectory(state, o.stop_points, o.dt_s, source, reason, self.params.vehicle.max_steer_rad)
+        return PlanOutput(traj, diag or Diagnostics(progress=st.progress, pointer=st.pointer)), st
+
+    # -- the cycle -----------------------------------------------------------
+    def step(self, st: PlannerState, inp: PlannerInputs, cycle_time_ns: int = 0,
+             clock: Callable[[], int] = time.perf_counter_ns) -> tuple[PlanOutput, PlannerState]:
+        p = self.params
+        ctx, opt, veh = p.context, p.optimizer, p.vehicle
+        s = inp.state
+        st = replace(st, cycles=st.cycles + 1)
+        if not inp.active:
+            return self._stop(s, st, REASON_INACTIVE)
+        if s is None:
+            return self._stop(s, st, REASON_NO_STATE, "ebrake" if inp.emergency else "stop")
+        if not all(math.isfinite(a) for a in (s.x, s.y, s.psi, s.v, s.delta)):
+            return self._stop(s, st, REASON_INVALID_STATE)
+        if inp.path is None:
+            return self._stop(s, st, REASON_NO_PATH)
+        try:
+            pp = self.prepared(inp.path)
+        except PathError:
+            return self._stop(s, st, REASON_INVALID_PATH)
+        if inp.unavailable:
+            return self._stop(s, st, inp.unavailable)
+        tile = inp.tile
+        if tile is None:
+            return self._stop(s, st, REASON_NO_SDF)
+        if (tile.data.ndim != 2 or tile.data.dtype != np.float32 or not tile.resolution_m > 0.0
+                or not math.isfinite(tile.center_x) or not math.isfinite(tile.center_y)):
+            return self._stop(s, st, REASON_INVALID_SDF)
+
+        t0 = clock()
+        # New route: fresh state; new revision of the route: re-find the pointer, keep progress.
+        if inp.path.route_id != st.route_id:
+            direction = int(inp.path.direction[0])
+            ptr = initial_pointer(pp, s.x, s.y, s.psi + (math.pi if direction < 0 else 0.0))
+            st = PlannerState(route_id=inp.path.route_id, revision=inp.path.revision, pointer=ptr,
+                              direction=int(inp.path.direction[ptr]), cycles=st.cycles)
+        elif inp.path.revision != st.revision:
+            ptr = initial_pointer(pp, s.x, s.y, s.psi + (math.pi if st.direction < 0 else 0.0))
+            st = replace(st, revision=inp.path.revision, pointer=ptr, direction=int(inp.path.direction[ptr]),
+                         cusp_cycles=0)
+        if st.completed:
+            return self._stop(s, st, REASON_COMPLETED)
+
+        # Stage 1: nearest point (monotone, within the active segment), cusp switch, lateral deviation.
+        ptr = advance_pointer(pp, st.pointer, s.x, s.y)
+        st = self._direction_switch(pp, replace(st, pointer=ptr), s)
+        ptr, direction = st.pointer, st.direction
+        travel = s.psi + (math.pi if direction < 0 else 0.0)
+        lat = lateral_deviation(pp, ptr, s.x, s.y)
+        speed = s.v * direction  # speed along the active direction
+        t1 = clock()
+
+        # Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
+        path = inp.path
+        limits = curvature_speed_limits(path.v_max, path.kappa, path.direction, p.v_cap_forward, p.v_cap_reverse,
+                                        ctx.v_min_mps, ctx.curvature_alpha)
+        L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
+        goal = lookahead_goal(pp, limits, ptr, s.x, s.y, travel, L, ctx.forward_half_angle_rad)
+        t2 = clock()
+
+        # Stage 3: d_eff, three-zone braking, severity modulation.
+        seg_end = int(pp.seg_end[ptr])
+        final = seg_end == pp.last
+        d_arc = float(pp.s[seg_end] - pp.s[ptr])
+        threat = inp.threat
+        d_eff = effective_distance(d_arc, ctx.stop_margin_m if final else ctx.cusp_margin_m, ctx.reaction_time_s,
+                                   speed, threat.danger, threat.forward_distance_m, ctx.danger_clearance_m)
+        v_path = severity_modulation(goal.v_target, threat.severity, ctx.v_min_mps, ctx.severity_gain)
+        decision = braking_zone(d_eff, speed, veh.hard_decel_mps2, veh.comfort_decel_mps2, veh.max_accel_mps2, v_path)
+        t3 = clock()
+
+        progress = progress_metric(st.progress, pp.total_arc - float(pp.s[ptr]), pp.total_arc, ptr, pp.n)
+        st = replace(st, progress=progress)
+        diag = dict(pointer=ptr, lateral_deviation_m=lat, lookahead_m=L, goal=goal, d_eff_m=d_eff,
+                    zone=decision.zone, v_target_mps=decision.v_goal, direction=direction, progress=progress)
+
+        if inp.emergency:  # skip stages 4-5 (and 6): zero velocity at once
+            t6 = clock()
+            completion, st = self._completion(pp, st, s, goal, travel)
+            t7 = clock()
+            stage_ns = (t1 - t0, t2 - t1, t3 - t2, 0, 0, 0, t7 - t6)
+            traj = emergency_trajectory(s, p)
+            return PlanOutput(traj, Diagnostics(stage_ns=stage_ns, completion=completion, **diag)), st
+
+        # Stage 4: kinematic reference on the shared speed profile.
+        v_along = speed_profile(speed, decision, opt.dt_s, L, opt.max_steps)
+        n_steps = v_along.shape[0] - 1
+        ref = reference_trajectory(pp, ptr, s.x, s.y, np.abs(v_along), opt.dt_s, ctx.t_predict_s, L, veh.wheelbase_m)
+        t4 = clock()
+
+        # Stage 5: adaptive bound, cubic shaping, Ackermann rollouts with inline deviation.
+        v_max_dir = veh.max_speed_mps if direction > 0 else max(veh.max_reverse_speed_mps, 1e-6)
+        u0 = veh.max_steer_rate_radps * (1.0 if direction > 0 else ctx.reverse_steer_rate_factor)
+        u_max = steering_rate_bound(speed, v_max_dir, u0, d_eff, opt.u_min_radps, opt.prox_taper_m)
+        rates = shaped_rates(u_max, opt.n_candidates, opt.shaping_eps)
+        v_signed = np.ascontiguousarray(v_along * direction)
+        n_c = rates.shape[0]
+        (tx, ty, tpsi, tdelta), (sum_e, c_max, c_obs, i_max, status) = self._ws.views(n_c, n_steps + 1)
+        delta0 = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
+        kernels.rollout_candidates(float(s.x), float(s.y), float(s.psi), float(delta0), rates, v_signed, n_steps,
+                                   opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref.x, ref.y, tx, ty, tpsi, tdelta,
+                                   sum_e)
+        t5 = clock()
+
+        # Stage 6: footprint SDF sweep, hard cut, cost terms, adaptive weights, choice.
+        fp = self.footprint(tile.resolution_m)
+        sat = self._ws.sat(*tile.data.shape)
+        data = np.ascontiguousarray(tile.data)
+        kernels.free_cell_integral(data, sat)
+        kernels.sweep_candidates(tx, ty, tpsi, n_steps, data, sat, float(tile.center_x), float(tile.center_y),
+                                 float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
+                                 bool(opt.sdf_shortcut), float(opt.peak_threshold), c_max, i_max, c_obs, status)
+        feasible = status == kernels.STATUS_FEASIBLE
+        costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], sum_e, c_obs, feasible,
+                               goal.x, goal.y, goal.psi, L, d_eff, ctx.d_threshold_m,
+                               ctx.w_goal, ctx.w_heading, ctx.w_path, ctx.w_obs)
+        table = CandidateTable(
+            rates=rates, status=status.copy(), sum_e=sum_e.copy(), c_max=c_max.copy(), i_max=i_max.copy(),
+            costs=costs, x=tx.copy() if self.keep_rollouts else None, y=ty.copy() if self.keep_rollouts else None,
+        )
+        k = costs.chosen
+        if k >= 0:
+            traj = TrajectoryOut(
+                tx[k, 1:].copy(), ty[k, 1:].copy(), tpsi[k, 1:].copy(), v_signed[1:].copy(), tdelta[k, 1:].copy(),
+                opt.dt_s * np.arange(1, n_steps + 1, dtype=np.float64), "optimizer", "",
+            )
+        t6 = clock()
+
+        # Stage 7: completion.
+        completion, st = self._completion(pp, st, s, goal, travel)
+        t7 = clock()
+        diagnostics = Diagnostics(
+            stage_ns=(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6), u_max_radps=u_max,
+            n_steps=n_steps, reference=ref, candidates=table, chosen=k, n_feasible=int(np.count_nonzero(feasible)),
+            completion=completion, **diag,
+        )
+        if st.completed:
+            return self._stop(s, st, REASON_COMPLETED, diag=diagnostics)
+        if k < 0:
+            return self._stop(s, st, REASON_NO_FEASIBLE, diag=diagnostics)
+        return PlanOutput(traj, diagnostics), st
+
+    # -- pieces of stages 1 and 7 that touch the state ------------------------
+    def _direction_switch(self, pp: PreparedPath, st: PlannerState, s: VehicleStateIn) -> PlannerState:
+        """XII-D hysteresis: switch to the next segment only after the vehicle has been
+        stopped within cusp_tolerance of the cusp for direction_hysteresis_cycles cycles."""
+        ctx = self.params.context
+        end = int(pp.seg_end[st.pointer])
+        if end == pp.last:
+            return replace(st, cusp_cycles=0)
+        p = pp.path
+        at_cusp = math.hypot(p.x[end] - s.x, p.y[end] - s.y) <= ctx.cusp_tolerance_m
+        stopped = abs(s.v) <= ctx.direction_stop_speed_mps
+        if not (at_cusp and stopped):
+            return replace(st, cusp_cycles=0)
+        if st.cusp_cycles + 1 < ctx.direction_hysteresis_cycles:
+            return replace(st, cusp_cycles=st.cusp_cycles + 1)
+        nxt = end + 1
+        return replace(st, pointer=nxt, direction=int(p.direction[nxt]), cusp_cycles=0)
+
+    def _completion(self, pp: PreparedPath, st: PlannerState, s: VehicleStateIn, goal: LookaheadGoal,
+                    travel: float) -> tuple[CompletionResult, PlannerState]:
+        p = pp.path
+        gx, gy = float(p.x[-1]), float(p.y[-1])
+        passed = (pp.is_final_segment(st.pointer) and is_behind(gx, gy, s.x, s.y, travel)
+                  and is_behind(goal.x, goal.y, s.x, s.y, travel))
+        result = evaluate_completion(math.hypot(gx - s.x, gy - s.y), s.v, st.progress, passed, self.params.context)
+        if result.completed:
+            st = replace(st, completed=True)
+        return result, st
