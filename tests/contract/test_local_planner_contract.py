@@ -1,0 +1,200 @@
+"""Wire contract of the local planner process: real process, real Zenoh session on loopback."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from common import keys, logs
+from common.bus import Bus, BusConfig
+from common.clock import Stamper
+from common.schemas import (
+    EmergencyBrake,
+    GlobalPath,
+    PlannerCommand,
+    PlannerStatus,
+    SdfTile,
+    Trajectory,
+    VehicleState,
+    decode,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
+V = "lp1"
+pytestmark = pytest.mark.integration
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Feeder:
+    """Plays vehicle_sim, threat, global planner and mission manager for one vehicle."""
+
+    def __init__(self, bus: Bus) -> None:
+        self.bus = bus
+        self.st = {k: Stamper(V) for k in ("state", "sdf", "path", "cmd", "eb")}
+        self.pub_state = bus.publisher(keys.STATE.for_vehicle(V))
+        self.pub_sdf = bus.publisher(keys.SDF.for_vehicle(V))
+        self.pub_path = bus.publisher(keys.PATH.for_vehicle(V))
+        self.pub_cmd = bus.publisher(keys.PLANNER_COMMAND.for_vehicle(V))
+        self.pub_eb = bus.publisher(keys.EBRAKE.for_vehicle(V), express=True)
+        self.send_sdf = True
+        self.send_state = True
+        self._stop = threading.Event()
+        self.tile = np.zeros((100, 100), np.float32).tobytes()
+        n = 200
+        x = np.arange(n) * 0.2
+        self.path = GlobalPath(
+            header=self.st["path"].header(), route_id="r1", revision=0, x=x.tolist(), y=[0.0] * n, psi=[0.0] * n,
+            v_max=[1.0] * n, kappa=[0.0] * n, direction=[1] * n, segment_id=[0] * n,
+        )
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        k = 0
+        while not self._stop.is_set():
+            if self.send_state:
+                self.pub_state.put(VehicleState(self.st["state"].header(), 1.0, 0.0, 0.0, 0.5, 0.0))
+            if k % 5 == 0:
+                if self.send_sdf:
+                    self.pub_sdf.put(SdfTile(self.st["sdf"].header(), 1.0, 0.0, 0.05, 100, 100, self.tile))
+                self.pub_cmd.put(PlannerCommand(self.st["cmd"].header(), True, "precision_arrival", "r1"))
+            if k % 50 == 0:
+                self.pub_path.put(self.path)
+            k += 1
+            time.sleep(0.02)
+
+    def ebrake(self, active: bool) -> None:
+        self.pub_eb.put(EmergencyBrake(self.st["eb"].header(), active, "test"))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self.thread.join(2)
+
+
+@pytest.fixture(scope="module")
+def planner_process(tmp_path_factory):
+    port = free_port()
+    log_path = tmp_path_factory.mktemp("lp") / "local_planner.log"
+    log_file = open(log_path, "w")
+    logs.configure("warning")
+    bus = Bus(BusConfig(mode="peer", listen=[f"tcp/127.0.0.1:{port}"]), logs.get("test"))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "services.local_planner", "--vehicle", V, "--connect", f"tcp/127.0.0.1:{port}",
+         "--vehicle-profile", "warehouse_amr", "--context", "precision_arrival", "--log-level", "warning"],
+        cwd=ROOT, env=env, stderr=log_file,
+    )
+    trajs: list[tuple[float, Trajectory]] = []
+    statuses: list[PlannerStatus] = []
+    bus.subscribe(keys.TRAJECTORY.for_vehicle(V), Trajectory, lambda m: trajs.append((time.perf_counter(), m)))
+    bus.subscribe(keys.PLANNER_STATUS.for_vehicle(V), PlannerStatus, statuses.append)
+    deadline = time.time() + 60
+    while not bus.alive_now(keys.alive(V, "local_planner"), 0.5):
+        assert proc.poll() is None, log_path.read_text()
+        assert time.time() < deadline, "local planner never declared liveliness"
+    feeder = Feeder(bus)
+    feeder.thread.start()
+    yield proc, bus, feeder, trajs, statuses
+    feeder.stop()
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        log_file.close()
+        bus.close()
+
+
+def wait_for(pred, timeout=5.0):
+    end = time.time() + timeout
+    while time.time() < end:
+        if pred():
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def test_plans_at_10_hz_with_input_refs(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    assert wait_for(lambda: any(t.source == "optimizer" for _, t in trajs[-5:]), 10)
+    n0 = len(trajs)
+    time.sleep(2.0)
+    rate = (len(trajs) - n0) / 2.0
+    assert 8.0 <= rate <= 12.5
+    t = trajs[-1][1]
+    assert t.inputs.state_seq >= 0 and t.inputs.sdf_seq >= 0 and t.inputs.path_seq >= 0
+    assert t.v[0] > 0 and len(t.x) == len(t.t)
+    s = statuses[-1]
+    assert len(s.stage_ns) == 7 and s.candidates is not None and len(s.candidates.total) == 25
+
+
+def test_ebrake_rising_edge_publishes_zero_velocity_at_once(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    latencies = []
+    for _ in range(5):
+        n0 = len(trajs)
+        t_sent = time.perf_counter()
+        feeder.ebrake(True)
+        assert wait_for(lambda: any(m.source == "ebrake" for _, m in trajs[n0:]), 2)
+        t_recv, m = next((t, m) for t, m in trajs[n0:] if m.source == "ebrake")
+        latencies.append(t_recv - t_sent)
+        assert all(v == 0.0 for v in m.v)
+        feeder.ebrake(False)
+        time.sleep(0.3)
+    # Far below a planning period: the bypass did not wait for a cycle.
+    assert float(np.median(latencies)) < 0.05
+
+
+def test_malformed_input_is_dropped_and_service_keeps_running(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    raw = bus.session.declare_publisher(keys.STATE.for_vehicle(V))
+    raw.put(b"{not json")
+    raw.put(b'{"header": {"vehicle": "lp1", "seq": -4, "stamp_ns": 1}, "x": "a"}')
+    raw.undeclare()
+    n0 = len(trajs)
+    time.sleep(0.5)
+    assert proc.poll() is None
+    assert len(trajs) > n0
+
+
+def test_stale_sdf_stops_the_vehicle(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    feeder.send_sdf = False
+    try:
+        assert wait_for(lambda: trajs and trajs[-1][1].reason == "stale_sdf", 3)
+        assert all(v == 0.0 for v in trajs[-1][1].v)
+    finally:
+        feeder.send_sdf = True
+    assert wait_for(lambda: trajs[-1][1].source == "optimizer", 3)
+
+
+def test_stale_state_stops_the_vehicle(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    feeder.send_state = False
+    try:
+        assert wait_for(lambda: trajs and trajs[-1][1].reason == "stale_state", 3)
+    finally:
+        feeder.send_state = True
+    assert wait_for(lambda: trajs[-1][1].source == "optimizer", 3)
+
+
+def test_trajectory_decodes_against_schema(planner_process):
+    proc, bus, feeder, trajs, statuses = planner_process
+    from common.schemas import encode
+
+    _, t = trajs[-1]
+    assert decode(encode(t), Trajectory) == t
