@@ -283,6 +283,7 @@ class PlannerStatus(msgspec.Struct, frozen=True):
     direction: int = 1
     sigma: float = 0.0
     inputs: InputRefs = InputRefs()
+    route_id: str = ""  # the route the planner state belongs to
 
 
 # --- encoding ---------------------------------------------------------------

@@ -91,7 +91,8 @@ def trajectory_msg(stamper: Stamper, traj: TrajectoryOut, cycle_ns: int, refs: I
     )
 
 
-def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, refs: InputRefs) -> PlannerStatus:
+def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, refs: InputRefs,
+               route_id: str = "") -> PlannerStatus:
     d = out.diagnostics
     cands = None
     if d.candidates is not None:
@@ -113,7 +114,7 @@ def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, r
         candidates=cands, completion=comp, progress=float(d.progress), pointer=int(d.pointer),
         lateral_deviation_m=float(d.lateral_deviation_m), lookahead_m=float(d.lookahead_m), d_eff_m=float(d.d_eff_m),
         zone=d.zone, v_target_mps=float(d.v_target_mps), direction=int(d.direction),
-        sigma=float(d.candidates.costs.sigma) if d.candidates is not None else 0.0, inputs=refs,
+        sigma=float(d.candidates.costs.sigma) if d.candidates is not None else 0.0, inputs=refs, route_id=route_id,
     )
 
 
@@ -213,7 +214,7 @@ class VehicleChannel:
         out, self.state_planner = planner.step(before, inputs, cycle_ns)
         with self._traj_lock:
             self.pub_traj.put(trajectory_msg(self.stamp_traj, out.trajectory, cycle_ns, refs))
-        self.pub_status.put(status_msg(self.stamp_status, out, cycle_ns, active, refs))
+        self.pub_status.put(status_msg(self.stamp_status, out, cycle_ns, active, refs, self.state_planner.route_id))
         if out.trajectory.reason != getattr(self, "_last_reason", None):
             self.log.info("planner_reason", reason=out.trajectory.reason or "optimizing", source=out.trajectory.source)
             self._last_reason = out.trajectory.reason

@@ -1,0 +1,73 @@
+"""Events into and actions out of the mission FSM that are not wire messages.
+
+The FSM also takes three wire messages as events, unchanged:
+`MissionRequest` (operator), `PlannerStatus` (local planner) and
+`EmergencyBrake` (threat). It answers a `MissionRequest` with a
+`MissionReply` action.
+"""
+
+from __future__ import annotations
+
+import msgspec
+
+from common.schemas import EmergencyBrake, GlobalPath, MissionReply, MissionRequest, PlannerStatus, Pose2D
+
+# --- events -----------------------------------------------------------------
+
+
+class PlanResult(msgspec.Struct, frozen=True):
+    """The global planner's answer to a `RequestPlan` (or the shell's failure to get one)."""
+
+    route_id: str
+    ok: bool
+    reason: str = ""
+    path: GlobalPath | None = None
+
+
+class PeerChange(msgspec.Struct, frozen=True):
+    """A liveliness token `fleet/{vehicle}/alive/{peer}` appeared (alive) or vanished."""
+
+    peer: str
+    alive: bool
+
+
+class Tick(msgspec.Struct, frozen=True):
+    """Time passes: timeouts are evaluated on ticks only."""
+
+
+Event = MissionRequest | PlanResult | PlannerStatus | EmergencyBrake | PeerChange | Tick
+
+# --- actions ----------------------------------------------------------------
+
+
+class RequestPlan(msgspec.Struct, frozen=True):
+    """Ask the global planner for a route from the vehicle's current pose (the shell fills the start)."""
+
+    route_id: str
+    mission_id: str
+    waypoints: tuple[Pose2D, ...]
+    directions: tuple[int, ...]
+    strategy: str
+
+
+class CommandPlanner(msgspec.Struct, frozen=True):
+    """The planner command changed: publish it (the shell repeats the latest as a heartbeat)."""
+
+    active: bool
+    context: str
+    route_id: str
+    mission_id: str
+
+
+class StateChanged(msgspec.Struct, frozen=True):
+    """The mission state, substate or reason changed: log it and publish MissionState."""
+
+    from_state: str
+    from_substate: str
+    to_state: str
+    to_substate: str
+    reason: str
+    mission_id: str
+
+
+Action = RequestPlan | CommandPlanner | StateChanged | MissionReply

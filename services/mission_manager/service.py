@@ -1,0 +1,266 @@
+"""Mission manager shell: Zenoh in, the pure FSM (core) in the middle, Zenoh out.
+
+Per vehicle (fleet mode: one FSM each) it serves `mission_manager/command`,
+subscribes `local_planner/status`, `threat/ebrake`, `localization/state` and
+the liveliness of `fleet/{v}/alive/*`, and publishes
+`mission_manager/planner_command` and `mission_manager/state` on change and
+at 2 Hz. Plan requests run on a per-vehicle worker thread: a blocking query
+inside a Zenoh callback can deadlock the session.
+"""
+
+from __future__ import annotations
+
+import argparse
+import queue
+import threading
+import time
+from pathlib import Path
+
+from common import keys, logs
+from common.bus import Bus
+from common.clock import Stamper
+from common.config import ConfigError, load_toml
+from common.scenario import load_scenario
+from common.schemas import (
+    EmergencyBrake,
+    MissionReply,
+    MissionRequest,
+    MissionState,
+    PlannerCommand,
+    PlannerStatus,
+    PlanReply,
+    PlanRequest,
+    Pose2D,
+    VehicleState,
+)
+from services.mission_manager.core import (
+    CommandPlanner,
+    Event,
+    MissionFsm,
+    MissionParams,
+    PeerChange,
+    PlanResult,
+    RequestPlan,
+    StateChanged,
+    Tick,
+    planner_command,
+    step,
+)
+
+NAME = "mission_manager"
+TICK_HZ = 10.0  # timeout resolution
+HEARTBEAT_EVERY_TICKS = 5  # 2 Hz planner command and mission state
+
+
+def add_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    parser.add_argument("--params", type=Path, help="MissionParams TOML (defaults when absent)")
+    parser.add_argument(
+        "--autostart",
+        action="store_true",
+        help="start the scenario's mission once the vehicle state and the global planner are seen",
+    )
+    return parser
+
+
+class VehicleMission:
+    """One vehicle's FSM, its publishers and its plan worker. `handle` is the only way in."""
+
+    def __init__(self, bus: Bus, vehicle: str, params: MissionParams, autostart: MissionRequest | None) -> None:
+        self.bus = bus
+        self.vehicle = vehicle
+        self.params = params
+        self.log = logs.get(NAME, vehicle)
+        self.autostart = autostart
+        self.fsm = MissionFsm()
+        self.latest_state: VehicleState | None = None
+        self._have_state = threading.Event()
+        self._lock = threading.Lock()  # Zenoh callbacks, the tick loop and the worker all step the FSM
+        self._plans: queue.Queue[RequestPlan | None] = queue.Queue()
+        self._worker = threading.Thread(target=self._plan_worker, name=f"{NAME}-plan-{vehicle}", daemon=True)
+        self._command_pub = bus.publisher(keys.PLANNER_COMMAND.for_vehicle(vehicle))
+        self._state_pub = bus.publisher(keys.MISSION_STATE.for_vehicle(vehicle))
+        self._command_stamp = Stamper(vehicle)
+        self._state_stamp = Stamper(vehicle)
+
+    # -- lifetime ------------------------------------------------------------
+    def start(self) -> None:
+        v = self.vehicle
+        self._worker.start()
+        self.bus.subscribe(keys.PLANNER_STATUS.for_vehicle(v), PlannerStatus, self.handle)
+        self.bus.subscribe(keys.EBRAKE.for_vehicle(v), EmergencyBrake, self.handle)
+        self.bus.subscribe(keys.STATE.for_vehicle(v), VehicleState, self._on_vehicle_state)
+        self.bus.watch_alive(keys.alive_any(v), self._on_alive)
+        self.bus.queryable(keys.MISSION_COMMAND.for_vehicle(v), MissionRequest, self._on_command)
+        self.publish_heartbeat()
+
+    def stop(self) -> None:
+        self._plans.put(None)
+        self._worker.join(timeout=self.params.plan_timeout_s + 1.0)
+
+    # -- the FSM ---------------------------------------------------------------
+    def handle(self, event: Event) -> MissionReply | None:
+        reply = None
+        with self._lock:
+            self.fsm, actions = step(self.fsm, event, time.monotonic(), self.params)
+            for action in actions:
+                match action:
+                    case StateChanged():
+                        self.log.info(
+                            "state_changed",
+                            from_state=f"{action.from_state}/{action.from_substate}".rstrip("/"),
+                            to_state=f"{action.to_state}/{action.to_substate}".rstrip("/"),
+                            reason=action.reason,
+                            mission_id=action.mission_id,
+                        )
+                        self._publish_state()
+                    case CommandPlanner():
+                        self._publish_command(action)
+                    case RequestPlan():
+                        self._plans.put(action)
+                    case MissionReply():
+                        reply = action
+        return reply
+
+    def tick(self) -> None:
+        self.handle(Tick())
+        if self.autostart is not None and self.latest_state is not None and "global_planner" in self.fsm.peers_alive:
+            request, self.autostart = self.autostart, None
+            reply = self.handle(request)
+            assert reply is not None
+            self.log.info("autostart", mission_id=request.mission_id, ok=reply.ok, reason=reply.reason)
+
+    def publish_heartbeat(self) -> None:
+        with self._lock:
+            self._publish_command(planner_command(self.fsm))
+            self._publish_state()
+
+    # -- callbacks -------------------------------------------------------------
+    def _on_command(self, request: MissionRequest) -> MissionReply:
+        reply = self.handle(request)
+        assert reply is not None  # step answers every MissionRequest
+        self.log.info("command", action=request.action, ok=reply.ok, state=reply.state, reason=reply.reason)
+        return reply
+
+    def _on_vehicle_state(self, state: VehicleState) -> None:
+        self.latest_state = state  # read by the plan worker for the start pose
+        self._have_state.set()
+
+    def _on_alive(self, key_expr: str, alive: bool) -> None:
+        parsed = keys.parse(key_expr)
+        if parsed is None or parsed[2] == NAME:
+            return
+        self.log.info("peer_liveliness", peer=parsed[2], alive=alive)
+        self.handle(PeerChange(peer=parsed[2], alive=alive))
+
+    # -- plan requests, off the Zenoh callback threads -------------------------
+    def _plan_worker(self) -> None:
+        while (job := self._plans.get()) is not None:
+            self.handle(self._fetch_plan(job))
+
+    def _fetch_plan(self, job: RequestPlan) -> PlanResult:
+        # One budget of plan_timeout_s: a mission started right after launch may wait for the first state.
+        deadline_s = time.monotonic() + self.params.plan_timeout_s
+        if not self._have_state.wait(self.params.plan_timeout_s):
+            return PlanResult(job.route_id, ok=False, reason=f"no vehicle state on {keys.STATE.for_vehicle(self.vehicle)}")
+        state = self.latest_state
+        request = PlanRequest(
+            vehicle=self.vehicle,
+            route_id=job.route_id,
+            start=Pose2D(x=state.x, y=state.y, psi=state.psi),
+            waypoints=list(job.waypoints),
+            strategy=job.strategy,
+            directions=list(job.directions),
+        )
+        self.log.info("plan_requested", route_id=job.route_id, waypoints=len(job.waypoints), x=state.x, y=state.y)
+        try:
+            reply = self.bus.request(
+                keys.PLAN.for_vehicle(self.vehicle), request, PlanReply, max(deadline_s - time.monotonic(), 0.1)
+            )
+        except Exception as exc:  # no answer, an error answer or a malformed one: all are a failed plan
+            return PlanResult(job.route_id, ok=False, reason=str(exc))
+        return PlanResult(job.route_id, ok=reply.ok, reason=reply.reason, path=reply.path)
+
+    # -- publishing (callers hold the lock, so on-change and heartbeat never interleave)
+    def _publish_command(self, command: CommandPlanner) -> None:
+        self._command_pub.put(
+            PlannerCommand(
+                header=self._command_stamp.header(),
+                active=command.active,
+                context=command.context,
+                route_id=command.route_id,
+                mission_id=command.mission_id,
+            )
+        )
+
+    def _publish_state(self) -> None:
+        fsm = self.fsm
+        self._state_pub.put(
+            MissionState(
+                header=self._state_stamp.header(),
+                state=fsm.state,
+                substate=fsm.substate,
+                mission_id=fsm.mission.mission_id if fsm.mission else "",
+                reason=fsm.reason,
+                progress=fsm.progress,
+            )
+        )
+
+
+class MissionManager:
+    """All vehicles' missions and the fixed-rate tick / heartbeat loop."""
+
+    def __init__(self, missions: list[VehicleMission]) -> None:
+        self.missions = missions
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name=f"{NAME}-tick", daemon=True)
+
+    def start(self) -> None:
+        for m in self.missions:
+            m.start()
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        for m in self.missions:
+            m.stop()
+
+    def _loop(self) -> None:
+        period_s = 1.0 / TICK_HZ
+        next_s = time.monotonic()
+        ticks = 0
+        while not self._stop.is_set():
+            for m in self.missions:
+                m.tick()
+                if ticks % HEARTBEAT_EVERY_TICKS == 0:
+                    m.publish_heartbeat()
+            ticks += 1
+            next_s += period_s
+            delay_s = next_s - time.monotonic()
+            if delay_s < 0.0:  # fell behind: restart the schedule rather than burst
+                next_s, delay_s = time.monotonic(), 0.0
+            self._stop.wait(delay_s)
+
+
+def scenario_mission(scenario_ref) -> MissionRequest:
+    """The scenario's mission as a start request (mission id = scenario name)."""
+    scenario = load_scenario(scenario_ref)
+    m = scenario.mission
+    return MissionRequest(
+        action="start",
+        mission_id=scenario.name,
+        waypoints=[Pose2D(x=w[0], y=w[1], psi=w[2] if len(w) == 3 else None) for w in m.waypoints],
+        directions=list(m.directions),
+        context=m.context,
+        strategy=m.strategy,
+    )
+
+
+def build(bus: Bus, args: argparse.Namespace) -> MissionManager:
+    params = load_toml(args.params, MissionParams) if args.params else MissionParams()
+    autostart = None
+    if args.autostart:
+        if args.scenario is None:
+            raise ConfigError("--autostart needs --scenario")
+        autostart = scenario_mission(args.scenario)
+    return MissionManager([VehicleMission(bus, v, params, autostart) for v in args.vehicle])

@@ -1,0 +1,13 @@
+"""`python -m services.recorder --vehicle v1 [--out FILE]`: record `fleet/**` to MCAP until SIGINT/SIGTERM."""
+
+from pathlib import Path
+
+from common.runner import common_args, run
+from services.recorder.service import build
+
+parser = common_args("recorder")
+parser.add_argument("--out", type=Path, help="MCAP file to write (default recordings/<UTC time>.mcap)")
+parser.add_argument("--descriptor", type=Path, help="deployment descriptor of the run (stored as metadata)")
+parser.add_argument("--chunk-kib", type=int, default=256, help="zstd chunk size in KiB (bounds the loss on SIGKILL)")
+
+raise SystemExit(run("recorder", build, parser=parser))

@@ -1,0 +1,317 @@
+"""Mission manager wire contract: the real process against a fake global and local planner.
+
+The test session listens on a free 127.0.0.1 port; the service connects to it.
+The test plays the global planner (queryable global_planner/plan), the local
+planner (PlannerStatus on local_planner/status, liveliness token
+fleet/v1/alive/local_planner), the threat service (threat/ebrake) and
+localization (localization/state).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+import pytest
+
+from common import keys, logs
+from common.bus import Bus, BusConfig
+from common.clock import Stamper
+from common.schemas import (
+    Completion,
+    EmergencyBrake,
+    GlobalPath,
+    MissionReply,
+    MissionRequest,
+    MissionState,
+    PlannerCommand,
+    PlannerStatus,
+    PlanReply,
+    PlanRequest,
+    Pose2D,
+    VehicleState,
+)
+
+pytestmark = pytest.mark.timeout(120)
+
+REPO = Path(__file__).resolve().parents[2]
+V = "v1"
+WAIT_S = 10.0
+START = MissionRequest(action="start", mission_id="c1", waypoints=[Pose2D(x=2.0, y=0.0)])
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Inbox:
+    """Messages received on one key, with a wait for the first one matching a predicate."""
+
+    def __init__(self) -> None:
+        self.items: list = []
+        self._cv = threading.Condition()
+
+    def add(self, msg) -> None:
+        with self._cv:
+            self.items.append(msg)
+            self._cv.notify_all()
+
+    def mark(self) -> int:
+        with self._cv:
+            return len(self.items)
+
+    def wait_for(self, predicate, since: int = 0, timeout_s: float = WAIT_S):
+        deadline = time.monotonic() + timeout_s
+        with self._cv:
+            while True:
+                for msg in self.items[since:]:
+                    if predicate(msg):
+                        return msg
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    seen = [getattr(m, "state", m) for m in self.items[since:]][-10:]
+                    raise AssertionError(f"no matching message within {timeout_s} s; last seen: {seen}")
+                self._cv.wait(left)
+
+
+class FakePeers:
+    """The test's side of the wire: one session playing every peer of the mission manager."""
+
+    def __init__(self, port: int, peers: tuple[str, ...] = ("local_planner",)) -> None:
+        self.bus = Bus(BusConfig(listen=[f"tcp/127.0.0.1:{port}"]), logs.get("contract_test"))
+        self.states, self.commands = Inbox(), Inbox()
+        self.plan_requests: list[PlanRequest] = []
+        self.bus.subscribe(keys.MISSION_STATE.for_vehicle(V), MissionState, self.states.add)
+        self.bus.subscribe(keys.PLANNER_COMMAND.for_vehicle(V), PlannerCommand, self.commands.add)
+        self.bus.queryable(keys.PLAN.for_vehicle(V), PlanRequest, self._plan)
+        for peer in peers:
+            self.bus.declare_alive(keys.alive(V, peer))
+        self.status_pub = self.bus.publisher(keys.PLANNER_STATUS.for_vehicle(V))
+        self.ebrake_pub = self.bus.publisher(keys.EBRAKE.for_vehicle(V))
+        self._state_pub = self.bus.publisher(keys.STATE.for_vehicle(V))
+        self._stamp = Stamper(V)
+        self._stop = threading.Event()
+        self._localization = threading.Thread(target=self._publish_state, daemon=True)
+        self._localization.start()
+
+    def _plan(self, req: PlanRequest) -> PlanReply:
+        self.plan_requests.append(req)
+        path = GlobalPath(
+            header=self._stamp.header(),
+            route_id=req.route_id,
+            revision=0,
+            x=[req.start.x, 1.0, 2.0],
+            y=[0.0, 0.0, 0.0],
+            psi=[0.0, 0.0, 0.0],
+            v_max=[1.0, 1.0, 1.0],
+            kappa=[0.0, 0.0, 0.0],
+            direction=[1, 1, 1],
+            segment_id=[0, 0, 0],
+        )
+        return PlanReply(ok=True, path=path)
+
+    def _publish_state(self) -> None:
+        while not self._stop.wait(0.05):  # 20 Hz localization
+            self._state_pub.put(VehicleState(header=self._stamp.header(), x=0.5, y=0.0, psi=0.0, v=0.0, delta=0.0))
+
+    def command(self, request: MissionRequest) -> MissionReply:
+        return self.bus.request(keys.MISSION_COMMAND.for_vehicle(V), request, MissionReply, timeout_s=5.0)
+
+    def status(self, reason: str = "", completed: bool = False) -> None:
+        c = 1.0 if completed else 0.0
+        self.status_pub.put(
+            PlannerStatus(
+                header=self._stamp.header(),
+                cycle_time_ns=0,
+                active=True,
+                reason=reason,
+                source="optimizer",
+                stage_ns=[0] * 7,
+                chosen=0,
+                n_feasible=1,
+                completion=Completion(c, c, 0.0, c, c, c, c, c, False, completed),
+                progress=0.96 if completed else 0.3,
+            )
+        )
+
+    def ebrake(self, active: bool) -> None:
+        self.ebrake_pub.put(EmergencyBrake(header=self._stamp.header(), active=active, reason="pedestrian"))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._localization.join(timeout=2.0)
+        self.bus.close()
+
+
+def start_service(port: int, log_path: Path, *extra: str) -> subprocess.Popen:
+    with open(log_path, "wb") as log_file:
+        return subprocess.Popen(
+            [sys.executable, "-m", "services.mission_manager", "--vehicle", V, "--connect", f"tcp/127.0.0.1:{port}", *extra],
+            cwd=REPO,
+            stdout=subprocess.DEVNULL,
+            stderr=log_file,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+
+
+def wait_alive(peers: FakePeers, proc: subprocess.Popen, log_path: Path, vehicle: str = V) -> None:
+    deadline = time.monotonic() + WAIT_S
+    while not peers.bus.alive_now(keys.alive(vehicle, "mission_manager"), timeout_s=0.5):
+        assert proc.poll() is None, f"mission_manager exited: {log_path.read_text()}"
+        assert time.monotonic() < deadline, "mission_manager never declared its liveliness token"
+
+
+def stop_service(proc: subprocess.Popen, log_path: Path) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, log_path.read_text()
+
+
+@pytest.fixture(scope="module")
+def system(tmp_path_factory):
+    port = free_port()
+    peers = FakePeers(port)
+    log_path = tmp_path_factory.mktemp("mission_manager") / "stderr.jsonl"
+    proc = start_service(port, log_path)
+    try:
+        wait_alive(peers, proc, log_path)
+        yield peers, proc, log_path
+    finally:
+        try:
+            stop_service(proc, log_path)
+        finally:
+            peers.close()
+
+
+def start_and_execute(peers: FakePeers) -> PlannerCommand:
+    peers.command(MissionRequest(action="abort"))
+    states, commands = peers.states.mark(), peers.commands.mark()
+    reply = peers.command(START)
+    assert reply.ok, reply
+    peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
+    return peers.commands.wait_for(lambda c: c.active, commands)
+
+
+def test_start_plans_a_route_and_activates_the_planner(system):
+    peers, proc, _ = system
+    peers.command(MissionRequest(action="abort"))
+    states = peers.states.mark()
+    requests = len(peers.plan_requests)
+    reply = peers.command(MissionRequest(action="start", mission_id="c1", waypoints=[Pose2D(x=2.0, y=0.0)], context="precision_arrival"))
+    assert reply == MissionReply(ok=True, state="PLANNING", reason="planning")
+    executing = peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
+    assert executing.substate == "FOLLOWING" and executing.mission_id == "c1"
+    order = [m.state for m in peers.states.items[states:]]
+    assert order.index("PLANNING") < order.index("EXECUTING")
+    command = peers.commands.wait_for(lambda c: c.active)
+    assert (command.context, command.mission_id) == ("precision_arrival", "c1")
+    plan = peers.plan_requests[requests]
+    assert plan.route_id == command.route_id
+    assert (plan.vehicle, plan.start.x, plan.start.y, plan.waypoints) == (V, 0.5, 0.0, [Pose2D(x=2.0, y=0.0)])
+
+
+def test_a_second_start_while_executing_is_rejected(system):
+    peers, _, _ = system
+    start_and_execute(peers)
+    reply = peers.command(MissionRequest(action="start", mission_id="c2", waypoints=[Pose2D(x=1.0, y=0.0)]))
+    assert not reply.ok and reply.state == "EXECUTING" and "abort it first" in reply.reason
+
+
+def test_completion_status_completes_and_deactivates_the_planner(system):
+    peers, _, _ = system
+    start_and_execute(peers)
+    states, commands = peers.states.mark(), peers.commands.mark()
+    peers.status(completed=True)
+    done = peers.states.wait_for(lambda m: m.state == "COMPLETED", states)
+    assert done.progress == 1.0
+    assert not peers.commands.wait_for(lambda c: True, commands).active
+
+
+def test_ebrake_rising_edge_enters_emergency_stop_and_keeps_the_planner_active(system):
+    peers, _, _ = system
+    start_and_execute(peers)
+    states, commands = peers.states.mark(), peers.commands.mark()
+    peers.ebrake(True)
+    stop = peers.states.wait_for(lambda m: m.state == "EMERGENCY_STOP", states)
+    assert "pedestrian" in stop.reason
+    assert peers.commands.wait_for(lambda c: True, commands).active  # the 2 Hz heartbeat still says active
+    peers.ebrake(False)
+    peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
+
+
+@pytest.mark.parametrize("payload", [b"{not json", msgspec.json.encode({"action": "fly"})])
+def test_a_malformed_request_gets_an_error_reply_and_the_service_keeps_running(system, payload):
+    peers, proc, _ = system
+    replies = list(peers.bus.session.get(keys.MISSION_COMMAND.for_vehicle(V), payload=payload, timeout=5.0))
+    assert len(replies) == 1 and replies[0].ok is None
+    assert "malformed MissionRequest" in replies[0].err.payload.to_bytes().decode()
+    assert proc.poll() is None
+    assert peers.command(MissionRequest(action="status")).ok
+
+
+def test_a_malformed_status_is_dropped_with_a_log_line(system):
+    peers, proc, log_path = system
+    start_and_execute(peers)
+    states = peers.states.mark()
+    peers.status_pub.put_bytes(b'{"header": 42}')
+    key = keys.PLANNER_STATUS.for_vehicle(V)
+    deadline = time.monotonic() + WAIT_S
+    while not any('"message_dropped"' in line and key in line for line in log_path.read_text().splitlines()):
+        assert time.monotonic() < deadline, "no message_dropped log line"
+        time.sleep(0.1)
+    assert proc.poll() is None
+    assert peers.command(MissionRequest(action="status")).state == "EXECUTING"
+    assert all(m.state == "EXECUTING" for m in peers.states.items[states:])
+
+
+
+SCENARIO = """
+name = "contract_yard"
+vehicle = "warehouse_amr"
+[world]
+bounds = [-10.0, -10.0, 10.0, 10.0]
+[start]
+x = 0.5
+y = 0.0
+psi = 0.0
+[mission]
+waypoints = [[2.0, 0.0], [3.0, 1.0, 1.57]]
+context = "precision_arrival"
+"""
+
+
+def test_autostart_starts_the_scenario_mission_and_fleet_mode_serves_each_vehicle(tmp_path):
+    scenario = tmp_path / "contract_yard.toml"
+    scenario.write_text(SCENARIO)
+    port = free_port()
+    peers = FakePeers(port, peers=("local_planner", "global_planner"))
+    log_path = tmp_path / "stderr.jsonl"
+    proc = start_service(port, log_path, "--vehicle", "v2", "--scenario", str(scenario), "--autostart")
+    try:
+        wait_alive(peers, proc, log_path, "v2")
+        executing = peers.states.wait_for(lambda m: m.state == "EXECUTING")
+        assert executing.mission_id == "contract_yard"
+        assert peers.plan_requests[0].waypoints == [Pose2D(x=2.0, y=0.0), Pose2D(x=3.0, y=1.0, psi=1.57)]
+        assert peers.commands.wait_for(lambda c: c.active).context == "precision_arrival"
+        # v2 has no state and no global planner: its FSM waits in IDLE and still answers.
+        v2 = peers.bus.request(keys.MISSION_COMMAND.for_vehicle("v2"), MissionRequest(action="status"), MissionReply, 5.0)
+        assert v2 == MissionReply(ok=True, state="IDLE", reason="")
+    finally:
+        try:
+            stop_service(proc, log_path)
+        finally:
+            peers.close()

@@ -1,0 +1,92 @@
+"""The recorder's wire interface: a real recorder process records exactly what was published on fleet/**."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from common import keys, logs
+from common.bus import Bus, BusConfig
+from common.clock import Stamper
+from common.schemas import EmergencyBrake, MissionState, VehicleState
+from services.recorder.readback import read_messages, summary
+
+REPO = Path(__file__).resolve().parents[2]
+N = 40
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_alive(bus: Bus, key: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "recorder exited early"
+        if bus.alive_now(key, timeout_s=0.5):
+            return
+        time.sleep(0.1)
+    pytest.fail(f"{key} not alive within {timeout_s} s")
+
+
+@pytest.mark.timeout(90)
+def test_recorder_process_records_every_message_per_key(tmp_path):
+    port = _free_port()
+    bus = Bus(BusConfig(listen=[f"tcp/127.0.0.1:{port}"]), logs.get("test_recorder_contract"))
+    out = tmp_path / "run.mcap"
+    stderr = (tmp_path / "recorder.log").open("wb")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "services.recorder", "--vehicle", "v1", "--connect", f"tcp/127.0.0.1:{port}",
+         "--out", str(out), "--scenario", "warehouse_aisle"],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=stderr,
+    )
+    try:
+        _wait_alive(bus, keys.alive("v1", "recorder"), proc, timeout_s=30)
+        stamper = Stamper("v1")
+        published = {
+            keys.STATE.for_vehicle("v1"): lambda: VehicleState(stamper.header(), 1.0, 2.0, 0.3, 0.5, 0.01),
+            keys.EBRAKE.for_vehicle("v1"): lambda: EmergencyBrake(stamper.header(), active=True, reason="test"),
+            keys.MISSION_STATE.for_vehicle("v1"): lambda: MissionState(stamper.header(), state="EXECUTING"),
+        }
+        pubs = {k: bus.publisher(k, control_loop=False) for k in published}  # BLOCK: none dropped here
+        for _ in range(N):
+            for k, make in published.items():
+                pubs[k].put(make())
+            time.sleep(0.002)
+        time.sleep(1.0)  # loopback delivery takes about a millisecond; leave plenty
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 0, (tmp_path / "recorder.log").read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        stderr.close()
+        bus.close()
+
+    s = summary(out)
+    assert not s.recovery.recovered  # finished cleanly on SIGINT
+    counts = {t.key: t.count for t in s.topics}
+    for k in published:
+        assert counts[k] == N, (k, counts)
+        assert s.recorder_counts[k] == N
+    assert s.info["scenario"] == "warehouse_aisle" and "--out" in s.info["command_line"]
+    assert {t.key: t.schema_name for t in s.topics if t.key in published} == {
+        keys.STATE.for_vehicle("v1"): "VehicleState",
+        keys.EBRAKE.for_vehicle("v1"): "EmergencyBrake",
+        keys.MISSION_STATE.for_vehicle("v1"): "MissionState",
+    }
+    decoded = [r for r in read_messages(out, topics=list(published))]
+    assert len(decoded) == 3 * N
+    assert all(not isinstance(r.message, bytes) for r in decoded)
+    # publish time is the source stamp, never later than the receive time
+    assert all(r.publish_time_ns == r.message.header.stamp_ns <= r.log_time_ns for r in decoded)
+    # the recorder's own liveliness token was recorded too
+    assert keys.alive("v1", "recorder") in counts

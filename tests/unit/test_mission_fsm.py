@@ -1,0 +1,592 @@
+"""Mission FSM (services/mission_manager/core): every transition, with explicit events and times."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from common.config import ConfigError, decode_mapping
+from common.schemas import (
+    Completion,
+    EmergencyBrake,
+    GlobalPath,
+    Header,
+    MissionReply,
+    MissionRequest,
+    PlannerStatus,
+    Pose2D,
+)
+from services.mission_manager.core import (
+    COMPLETED,
+    EMERGENCY_STOP,
+    EXECUTING,
+    FAILED,
+    FOLLOWING,
+    IDLE,
+    PAUSED,
+    PLANNING,
+    RECOVERING,
+    WAITING_CLEAR,
+    CommandPlanner,
+    MissionFsm,
+    MissionParams,
+    PeerChange,
+    PlanResult,
+    RequestPlan,
+    StateChanged,
+    Tick,
+    planner_command,
+    step,
+)
+from services.mission_manager.core.route import remaining, waypoint_indices
+
+HEADER = Header(vehicle="v1", seq=0, stamp_ns=0)
+WAYPOINTS = [Pose2D(x=5.0, y=0.0), Pose2D(x=10.0, y=0.0), Pose2D(x=15.0, y=0.0)]
+
+
+# --- builders ---------------------------------------------------------------
+
+
+def start_request(**kw) -> MissionRequest:
+    fields = dict(action="start", mission_id="m1", waypoints=WAYPOINTS, directions=[1, 1, -1])
+    fields.update(kw)
+    return MissionRequest(**fields)
+
+
+def line_path(x0: float, x1: float, step_m: float = 1.0) -> GlobalPath:
+    """A straight path along y = 0 from x0 to x1 (inclusive), one point per `step_m`."""
+    n = int(round((x1 - x0) / step_m)) + 1
+    xs = [x0 + i * step_m for i in range(n)]
+    return GlobalPath(
+        header=HEADER,
+        route_id="",
+        revision=0,
+        x=xs,
+        y=[0.0] * n,
+        psi=[0.0] * n,
+        v_max=[1.0] * n,
+        kappa=[0.0] * n,
+        direction=[1] * n,
+        segment_id=[0] * n,
+    )
+
+
+def completion(done: bool) -> Completion:
+    s = 1.0 if done else 0.0
+    return Completion(
+        score=s,
+        rule_stopped_near=s,
+        rule_passed_goal=0.0,
+        rule_very_near=s,
+        near_goal=s,
+        very_near_goal=s,
+        stopped=s,
+        high_progress=s,
+        passed_goal=False,
+        completed=done,
+    )
+
+
+def status(reason: str = "", *, active: bool = True, done: bool = False, progress: float = 0.0, pointer: int = 0):
+    return PlannerStatus(
+        header=HEADER,
+        cycle_time_ns=0,
+        active=active,
+        reason=reason,
+        source="optimizer",
+        stage_ns=[0] * 7,
+        chosen=0,
+        n_feasible=0 if reason else 10,
+        completion=completion(done),
+        progress=progress,
+        pointer=pointer,
+    )
+
+
+def ebrake(active: bool, reason: str = "pedestrian") -> EmergencyBrake:
+    return EmergencyBrake(header=HEADER, active=active, reason=reason if active else "")
+
+
+def play(events, fsm: MissionFsm | None = None, params: MissionParams = MissionParams()):
+    """Step through (t, event) pairs; return the final state, every action, and (state, substate) after each."""
+    fsm = fsm or MissionFsm()
+    actions, trace = [], []
+    for t, event in events:
+        fsm, out = step(fsm, event, t, params)
+        actions.extend(out)
+        trace.append((fsm.state, fsm.substate))
+    return fsm, actions, trace
+
+
+def of(kind, actions):
+    return [a for a in actions if isinstance(a, kind)]
+
+
+def executing(t: float = 0.0, params: MissionParams = MissionParams(), **start) -> MissionFsm:
+    """A mission m1 that was started and planned at time t (route m1-r1 along x = 0..15)."""
+    fsm, _, _ = play([(t, start_request(**start)), (t, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))], params=params)
+    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    return fsm
+
+
+# --- start, planning --------------------------------------------------------
+
+
+def test_start_from_idle_requests_a_plan_and_keeps_the_planner_inactive():
+    fsm, actions = step(MissionFsm(), start_request(context="precision_arrival"), 0.0)
+    assert fsm.state == PLANNING
+    assert of(RequestPlan, actions) == [
+        RequestPlan("m1-r1", "m1", tuple(WAYPOINTS), (1, 1, -1), "waypoints")
+    ]
+    assert of(CommandPlanner, actions) == [CommandPlanner(False, "precision_arrival", "", "m1")]
+    assert of(StateChanged, actions)[0].to_state == PLANNING
+    assert actions[-1] == MissionReply(ok=True, state=PLANNING, reason="planning")
+
+
+def test_plan_ok_executes_with_the_planner_active_on_the_route_and_context():
+    fsm, _ = step(MissionFsm(), start_request(context="reverse_docking"), 0.0)
+    fsm, actions = step(fsm, PlanResult("m1-r1", ok=True, path=line_path(0, 15)), 0.5)
+    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert of(CommandPlanner, actions) == [CommandPlanner(True, "reverse_docking", "m1-r1", "m1")]
+    assert fsm.route.indices == (5, 10, 15)
+    assert fsm.entered_s == 0.5
+
+
+def test_plan_failure_fails_with_the_planners_reason():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    fsm, actions = step(fsm, PlanResult("m1-r1", ok=False, reason="waypoint 2 inside an obstacle"), 0.3)
+    assert fsm.state == FAILED
+    assert "waypoint 2 inside an obstacle" in fsm.reason
+    assert not planner_command(fsm).active
+    assert of(StateChanged, actions)[0].reason == fsm.reason
+
+
+def test_plan_ok_without_a_path_fails():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    fsm, _ = step(fsm, PlanResult("m1-r1", ok=True, path=None), 0.3)
+    assert fsm.state == FAILED and "no path" in fsm.reason
+
+
+def test_a_plan_result_for_another_route_is_ignored():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    after, actions = step(fsm, PlanResult("old-r9", ok=True, path=line_path(0, 15)), 0.3)
+    assert after == fsm and actions == []
+
+
+def test_unanswered_plan_fails_after_plan_timeout():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    fsm, _ = step(fsm, Tick(), 5.0)
+    assert fsm.state == PLANNING  # 5.0 s is not > plan_timeout_s = 5 s
+    fsm, _ = step(fsm, Tick(), 5.01)
+    assert fsm.state == FAILED and "unanswered" in fsm.reason
+
+
+@pytest.mark.parametrize(
+    ("request_", "reason_part"),
+    [
+        (start_request(waypoints=[], directions=[]), "at least one waypoint"),
+        (start_request(directions=[1]), "directions has 1 entries"),
+        (start_request(directions=[1, 0, 1]), "+1 or -1"),
+        (start_request(context="parking_lot"), "unknown context 'parking_lot'"),
+    ],
+)
+def test_bad_start_requests_are_rejected_in_idle(request_, reason_part):
+    fsm, actions = step(MissionFsm(), request_, 0.0)
+    assert fsm.state == IDLE
+    assert actions == [MissionReply(ok=False, state=IDLE, reason=actions[0].reason)]
+    assert reason_part in actions[0].reason
+
+
+def test_start_while_executing_is_rejected_and_changes_nothing():
+    fsm = executing()
+    after, actions = step(fsm, start_request(mission_id="m2"), 1.0)
+    assert after == fsm
+    assert actions == [MissionReply(ok=False, state=EXECUTING, reason="mission m1 is EXECUTING; abort it first")]
+
+
+def test_start_after_completion_starts_a_new_mission_with_a_generated_id():
+    fsm, _, _ = play([(1.0, status(done=True))], executing())
+    fsm, actions = step(fsm, start_request(mission_id=""), 2.0)
+    assert fsm.state == PLANNING and fsm.mission.mission_id == "mission-2"
+    assert of(RequestPlan, actions)[0].route_id == "mission-2-r2"  # route ids never repeat
+    assert fsm.progress == 0.0 and fsm.replans == 0
+
+
+def test_status_request_reports_without_changing_anything():
+    fsm = executing()
+    after, actions = step(fsm, MissionRequest(action="status"), 1.0)
+    assert after == fsm and actions == [MissionReply(ok=True, state=EXECUTING, reason=fsm.reason)]
+
+
+# --- planner status: completion, progress -----------------------------------
+
+
+def test_completion_completes_and_deactivates_the_planner():
+    fsm, actions = step(executing(), status(done=True, progress=0.97), 9.0)
+    assert fsm.state == COMPLETED and fsm.progress == 1.0
+    assert of(CommandPlanner, actions) == [CommandPlanner(False, "open_area_following", "m1-r1", "m1")]
+
+
+def test_reason_completed_also_completes():
+    fsm, _ = step(executing(), status("completed"), 9.0)
+    assert fsm.state == COMPLETED
+
+
+def test_an_inactive_planner_status_is_ignored():
+    fsm = executing()
+    after, actions = step(fsm, status("inactive", active=False, done=True), 1.0)
+    assert after == fsm and actions == []
+
+
+def test_progress_follows_the_planner():
+    fsm, _ = step(executing(), status(progress=0.4, pointer=6), 1.0)
+    assert fsm.progress == 0.4 and fsm.pointer == 6
+    fsm, _ = step(fsm, status(progress=1.7), 1.1)  # out-of-range input stays within MissionState's [0, 1]
+    assert fsm.progress == 1.0
+
+
+def test_statuses_outside_execution_are_ignored():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    after, actions = step(fsm, status("no_feasible_trajectory"), 0.1)
+    assert after == fsm and actions == []
+
+
+# --- emergency brake --------------------------------------------------------
+
+
+def test_ebrake_rising_stops_with_the_planner_still_active_and_falling_resumes():
+    fsm = executing()
+    fsm, actions = step(fsm, ebrake(True), 2.0)
+    assert fsm.state == EMERGENCY_STOP and fsm.reason == "emergency brake: pedestrian"
+    assert of(CommandPlanner, actions) == []  # unchanged: still active on m1-r1
+    assert planner_command(fsm).active
+    same, actions = step(fsm, ebrake(True), 2.1)  # the 10 Hz heartbeat is not an edge
+    assert same == fsm and actions == []
+    fsm, actions = step(fsm, ebrake(False), 3.0)
+    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert fsm.reason == "emergency brake released"
+    assert of(StateChanged, actions)[0].from_state == EMERGENCY_STOP
+
+
+def test_emergency_stop_longer_than_the_timeout_fails():
+    fsm, _, trace = play([(1.0, ebrake(True)), (61.0, Tick()), (61.01, Tick())], executing())
+    assert trace == [(EMERGENCY_STOP, ""), (EMERGENCY_STOP, ""), (FAILED, "")]
+    assert fsm.reason == "emergency stop lasted > 60 s"
+    assert not planner_command(fsm).active
+
+
+def test_completion_waits_for_the_ebrake_release():
+    fsm, _, trace = play([(1.0, ebrake(True)), (2.0, status(done=True)), (3.0, ebrake(False)), (3.1, status(done=True))], executing())
+    assert [s for s, _ in trace] == [EMERGENCY_STOP, EMERGENCY_STOP, EXECUTING, COMPLETED]
+
+
+def test_ebrake_during_planning_enters_emergency_stop_once_planned():
+    fsm, _, trace = play(
+        [(0.0, start_request()), (0.1, ebrake(True)), (0.2, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))]
+    )
+    assert trace == [(PLANNING, ""), (PLANNING, ""), (EMERGENCY_STOP, "")]
+    assert planner_command(fsm).active
+
+
+# --- no feasible trajectory: wait, replan, fail -----------------------------
+
+
+def test_no_feasible_waits_then_replans_to_the_remaining_waypoints():
+    fsm, actions, trace = play(
+        [
+            (1.0, status("no_feasible_trajectory", pointer=7)),
+            (4.0, Tick()),  # held 3.0 s: not yet > 3 s
+            (4.01, Tick()),
+        ],
+        executing(),
+    )
+    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, WAITING_CLEAR), (EXECUTING, RECOVERING)]
+    # pointer 7 is past waypoint 0 (index 5): replan to waypoints 1 and 2 with their directions
+    assert of(RequestPlan, actions) == [RequestPlan("m1-r2", "m1", tuple(WAYPOINTS[1:]), (1, -1), "waypoints")]
+    assert fsm.replans == 1 and fsm.reason == "no_feasible_trajectory for > 3 s: replan 1/2"
+    assert planner_command(fsm) == CommandPlanner(True, "open_area_following", "m1-r1", "m1")  # keeps stopping safely
+
+    fsm, actions = step(fsm, PlanResult("m1-r2", ok=True, path=line_path(7, 15)), 4.5)
+    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r2", "m1")]
+    assert fsm.route.indices == (3, 8)
+
+
+def test_a_short_no_feasible_blip_clears_without_replanning():
+    fsm, actions, trace = play(
+        [(1.0, status("no_feasible_trajectory")), (3.5, status("")), (10.0, Tick())], executing()
+    )
+    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, FOLLOWING), (EXECUTING, FOLLOWING)]
+    assert fsm.reason == "cleared: no_feasible_trajectory"
+    assert of(RequestPlan, actions) == []
+
+
+def test_more_than_max_replans_fails():
+    fsm = executing()
+    events = []
+    for n, t in enumerate((1.0, 10.0), start=2):  # two replans, each answered
+        events += [(t, status("no_feasible_trajectory")), (t + 3.5, Tick()), (t + 4.0, PlanResult(f"m1-r{n}", ok=True, path=line_path(0, 15)))]
+    events += [(20.0, status("no_feasible_trajectory")), (23.0, Tick()), (23.5, Tick())]
+    fsm, actions, trace = play(events, fsm)
+    assert [a.route_id for a in of(RequestPlan, actions)] == ["m1-r2", "m1-r3"]
+    assert trace[-2] == (EXECUTING, WAITING_CLEAR)
+    assert fsm.state == FAILED
+    assert fsm.reason == "no_feasible_trajectory for > 3 s after 2 replans"
+
+
+def test_max_replans_zero_fails_on_the_first_blocked_wait():
+    params = MissionParams(max_replans=0, wait_before_replan_s=1.0)
+    fsm, _, _ = play([(1.0, status("no_feasible_trajectory")), (2.5, Tick())], executing(params=params), params)
+    assert fsm.state == FAILED
+
+
+def test_a_failed_replan_fails_the_mission():
+    fsm, _, _ = play(
+        [(1.0, status("no_feasible_trajectory")), (4.5, Tick()), (5.0, PlanResult("m1-r2", ok=False, reason="start pose in collision"))],
+        executing(),
+    )
+    assert fsm.state == FAILED and "start pose in collision" in fsm.reason
+
+
+def test_ebrake_abandons_a_replan_in_flight():
+    fsm, _, trace = play(
+        [
+            (1.0, status("no_feasible_trajectory")),
+            (4.5, Tick()),
+            (4.6, ebrake(True)),
+            (4.7, PlanResult("m1-r2", ok=True, path=line_path(0, 15))),  # too late: ignored
+            (5.0, ebrake(False)),
+        ],
+        executing(),
+    )
+    assert trace == [
+        (EXECUTING, WAITING_CLEAR),
+        (EXECUTING, RECOVERING),
+        (EMERGENCY_STOP, ""),
+        (EMERGENCY_STOP, ""),
+        (EXECUTING, FOLLOWING),
+    ]
+    assert fsm.route.route_id == "m1-r1" and fsm.pending is None
+
+
+def test_other_planner_holds_fail_after_the_stall_timeout():
+    fsm, _, trace = play([(1.0, status("no_sdf")), (11.0, Tick()), (11.01, Tick())], executing())
+    assert trace == [(EXECUTING, WAITING_CLEAR)] * 2 + [(FAILED, "")]
+    assert fsm.reason == "no_sdf for > 10 s"
+
+
+def test_a_changed_hold_reason_restarts_the_hold_timer():
+    fsm, _, trace = play(
+        [(1.0, status("stale_sdf")), (8.0, status("no_feasible_trajectory")), (11.5, Tick())], executing()
+    )
+    assert trace[-1] == (EXECUTING, RECOVERING)  # 3.5 s of no_feasible, not 10.5 s of stale_sdf
+
+
+# --- peers ------------------------------------------------------------------
+
+
+def test_lost_peer_waits_and_a_quick_return_resumes():
+    fsm = executing()
+    fsm, _, trace = play(
+        [(0.0, PeerChange("local_planner", True)), (1.0, PeerChange("local_planner", False)), (2.5, Tick()), (2.9, PeerChange("local_planner", True))],
+        fsm,
+    )
+    assert trace == [(EXECUTING, FOLLOWING), (EXECUTING, WAITING_CLEAR), (EXECUTING, WAITING_CLEAR), (EXECUTING, FOLLOWING)]
+    assert fsm.reason == "cleared: waiting for peer local_planner"
+
+
+def test_lost_peer_fails_after_the_peer_timeout_naming_it():
+    fsm, _, trace = play(
+        [(0.0, PeerChange("threat", True)), (1.0, PeerChange("threat", False)), (3.0, Tick()), (3.01, Tick())],
+        executing(),
+    )
+    assert trace[-2:] == [(EXECUTING, WAITING_CLEAR), (FAILED, "")]
+    assert fsm.reason == "peer_lost: threat gone for > 2 s"
+
+
+def test_peer_timeout_zero_fails_at_once():
+    params = MissionParams(peer_timeout_s=0.0)
+    fsm, _, _ = play([(0.0, PeerChange("vehicle_sim", True)), (1.0, PeerChange("vehicle_sim", False))], executing(params=params), params)
+    assert fsm.state == FAILED and fsm.reason == "peer_lost: vehicle_sim"
+
+
+def test_a_peer_never_seen_alive_and_non_execution_peers_do_not_matter():
+    fsm = executing()
+    after, _, _ = play(
+        [(1.0, PeerChange("threat", False)), (1.0, PeerChange("global_planner", True)), (2.0, PeerChange("global_planner", False)), (9.0, Tick())],
+        fsm,
+    )
+    assert (after.state, after.substate) == (EXECUTING, FOLLOWING)
+
+
+def test_a_lost_peer_also_fails_an_emergency_stop():
+    fsm, _, trace = play(
+        [(0.0, PeerChange("local_planner", True)), (1.0, ebrake(True)), (2.0, PeerChange("local_planner", False)), (4.5, Tick())],
+        executing(),
+    )
+    assert trace[-2:] == [(EMERGENCY_STOP, ""), (FAILED, "")]
+
+
+# --- operator: pause, resume, abort -----------------------------------------
+
+
+def test_pause_deactivates_and_resume_reactivates():
+    fsm, actions = step(executing(), MissionRequest(action="pause"), 1.0)
+    assert fsm.state == PAUSED and not planner_command(fsm).active
+    assert of(CommandPlanner, actions)[0].active is False
+    fsm, _ = step(fsm, Tick(), 500.0)  # no timeout while paused
+    assert fsm.state == PAUSED
+    fsm, actions = step(fsm, MissionRequest(action="resume"), 501.0)
+    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r1", "m1")]
+    assert actions[-1] == MissionReply(ok=True, state=EXECUTING, reason="resumed")
+
+
+def test_resume_while_the_ebrake_stands_enters_emergency_stop():
+    fsm, _, trace = play([(1.0, ebrake(True)), (2.0, MissionRequest(action="pause")), (3.0, MissionRequest(action="resume"))], executing())
+    assert trace == [(EMERGENCY_STOP, ""), (PAUSED, ""), (EMERGENCY_STOP, "")]
+
+
+@pytest.mark.parametrize("action", ["pause", "resume"])
+def test_pause_and_resume_are_rejected_when_they_make_no_sense(action):
+    fsm, actions = step(MissionFsm(), MissionRequest(action=action), 0.0)
+    assert fsm.state == IDLE and actions[-1].ok is False
+
+
+@pytest.mark.parametrize("setup", ["planning", "executing", "ebrake", "paused", "failed"])
+def test_abort_returns_to_idle_with_the_planner_inactive(setup):
+    events = {
+        "planning": [(0.0, start_request())],
+        "executing": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))],
+        "ebrake": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15))), (1.0, ebrake(True))],
+        "paused": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15))), (1.0, MissionRequest(action="pause"))],
+        "failed": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=False, reason="x"))],
+    }[setup]
+    fsm, _, _ = play(events)
+    fsm, actions = step(fsm, MissionRequest(action="abort"), 2.0)
+    assert fsm.state == IDLE and fsm.mission is None and fsm.pending is None
+    assert planner_command(fsm) == CommandPlanner(False, "open_area_following", "", "")
+    assert actions[-1] == MissionReply(ok=True, state=IDLE, reason="mission m1 aborted")
+    assert of(StateChanged, actions)[0].mission_id == "m1"
+
+
+def test_abort_in_idle_is_harmless():
+    fsm, actions = step(MissionFsm(), MissionRequest(action="abort"), 0.0)
+    assert fsm == MissionFsm() and actions == [MissionReply(ok=True, state=IDLE, reason="nothing to abort")]
+
+
+# --- determinism ------------------------------------------------------------
+
+_EVENTS = st.sampled_from(
+    [
+        start_request(),
+        MissionRequest(action="pause"),
+        MissionRequest(action="resume"),
+        MissionRequest(action="abort"),
+        PlanResult("m1-r1", ok=True, path=line_path(0, 15)),
+        PlanResult("m1-r2", ok=True, path=line_path(5, 15)),
+        PlanResult("m1-r1", ok=False, reason="blocked"),
+        status(""),
+        status("no_feasible_trajectory", pointer=6),
+        status("stale_state"),
+        status(done=True),
+        ebrake(True),
+        ebrake(False),
+        PeerChange("local_planner", True),
+        PeerChange("local_planner", False),
+        Tick(),
+    ]
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.0, 5.0), _EVENTS), max_size=40))
+def test_same_events_give_the_same_states_and_actions(gaps_and_events):
+    t, events = 0.0, []
+    for gap, event in gaps_and_events:
+        t += gap
+        events.append((t, event))
+    first = play(events)
+    second = play(events)
+    assert first == second
+    fsm = first[0]
+    # The planner runs exactly while executing or emergency-stopped with a route.
+    assert planner_command(fsm).active == (fsm.state in (EXECUTING, EMERGENCY_STOP))
+    assert (fsm.substate != "") == (fsm.state == EXECUTING)
+    assert 0.0 <= fsm.progress <= 1.0
+
+
+def test_a_recorded_sequence_replays_to_the_same_trace():
+    events = [
+        (0.0, start_request()),
+        (0.2, PlanResult("m1-r1", ok=True, path=line_path(0, 15))),
+        (1.0, status(progress=0.2, pointer=3)),
+        (2.0, ebrake(True)),
+        (2.5, ebrake(False)),
+        (3.0, status("no_feasible_trajectory", pointer=6)),
+        (6.5, Tick()),
+        (7.0, PlanResult("m1-r2", ok=True, path=line_path(6, 15))),
+        (8.0, status(progress=0.5)),
+        (9.0, status(done=True)),
+    ]
+    _, _, trace = play(events)
+    assert trace == [
+        (PLANNING, ""),
+        (EXECUTING, FOLLOWING),
+        (EXECUTING, FOLLOWING),
+        (EMERGENCY_STOP, ""),
+        (EXECUTING, FOLLOWING),
+        (EXECUTING, WAITING_CLEAR),
+        (EXECUTING, RECOVERING),
+        (EXECUTING, FOLLOWING),
+        (EXECUTING, FOLLOWING),
+        (COMPLETED, ""),
+    ]
+    assert play(events) == play(events)
+
+
+def test_progress_after_a_replan_continues_from_where_it_was():
+    fsm, _, _ = play(
+        [
+            (1.0, status(progress=0.4, pointer=6)),
+            (2.0, status("no_feasible_trajectory", progress=0.4, pointer=6)),
+            (5.5, Tick()),
+            (6.0, PlanResult("m1-r2", ok=True, path=line_path(6, 15))),
+            (7.0, status(progress=0.5)),
+        ],
+        executing(),
+    )
+    assert fsm.progress == pytest.approx(0.4 + 0.6 * 0.5)
+
+
+# --- route geometry and parameters -----------------------------------------
+
+
+def test_waypoint_indices_are_nearest_forward_and_end_at_the_path_end():
+    path = line_path(0, 10)  # x = 0, 1, ..., 10
+    assert waypoint_indices(path.x, path.y, [Pose2D(2.2, 0.5), Pose2D(6.6, -1.0), Pose2D(9.0, 0.0)]) == (2, 7, 10)
+    # a loop: the second visit of x = 0 comes after waypoint 1, not at index 0
+    xs, ys = [0.0, 1.0, 2.0, 1.0, 0.0], [0.0, 0.0, 0.0, 0.1, 0.1]
+    assert waypoint_indices(xs, ys, [Pose2D(2.0, 0.0), Pose2D(0.0, 0.0), Pose2D(5.0, 5.0)]) == (2, 4, 4)
+
+
+def test_remaining_keeps_waypoints_ahead_of_the_pointer_and_always_the_last():
+    assert remaining(WAYPOINTS, [1, 1, -1], (5, 10, 15), 5) == (tuple(WAYPOINTS[1:]), (1, -1))
+    assert remaining(WAYPOINTS, [], (5, 10, 15), 4) == (tuple(WAYPOINTS), ())
+    assert remaining(WAYPOINTS, [1, 1, -1], (5, 10, 15), 99) == ((WAYPOINTS[2],), (-1,))
+
+
+@pytest.mark.parametrize(
+    ("raw", "field"),
+    [
+        ({"wait_before_replan_s": -1.0}, "wait_before_replan_s"),
+        ({"max_replans": 1000}, "max_replans"),
+        ({"emergency_timeout_s": 0.0}, "emergency_timeout_s"),
+        ({"execution_peers": ["recorder"]}, "execution_peers"),
+        ({"peer_timeuot_s": 1.0}, "peer_timeuot_s"),
+    ],
+)
+def test_bad_params_fail_loudly_naming_the_field(raw, field):
+    with pytest.raises(ConfigError, match=field):
+        decode_mapping(raw, MissionParams, "mission.toml")

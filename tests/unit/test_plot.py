@@ -1,0 +1,117 @@
+"""`steerstack plot`: geometry helpers by hand, and PNGs from synthetic recordings."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from common import keys, schemas
+from common.schemas import Completion, Header, PlannerStatus
+from deploy.plot import (
+    collect_tracks,
+    footprint_indices,
+    footprint_world,
+    main,
+    path_deviation_m,
+    plot_recording,
+    rising_edges,
+)
+from services.recorder.core import Recorder, RecordingInfo
+from tests.recorder_helpers import synthetic_run
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+SCENARIO_TOML = """
+name = "plot_yard"
+vehicle = "golf_cart"
+[world]
+bounds = [-2.0, -3.0, 12.0, 8.0]
+circles = [{x = 6.0, y = 5.0, radius_m = 0.8}]
+polygons = [{points = [[2.0, -2.5], [4.0, -2.5], [4.0, -1.5]]}]
+[start]
+x = 0.0
+y = 0.0
+psi = 0.0
+[mission]
+waypoints = [[9.0, 0.0]]
+"""
+
+
+def test_path_deviation_is_the_distance_to_the_nearest_segment():
+    path_x, path_y = np.array([0.0, 10.0, 10.0]), np.array([0.0, 0.0, 10.0])
+    px = np.array([5.0, -3.0, 12.0, 11.0, 10.0])
+    py = np.array([2.0, 4.0, 5.0, -1.0, 0.0])
+    # above the 1st segment; beyond its start (3-4-5); right of the 2nd; past the corner; on it
+    assert path_deviation_m(px, py, path_x, path_y) == pytest.approx([2.0, 5.0, 2.0, math.sqrt(2.0), 0.0])
+    assert path_deviation_m(np.array([3.0]), np.array([4.0]), np.array([0.0]), np.array([0.0])) == pytest.approx([5.0])
+
+
+def test_rising_edges_only():
+    assert rising_edges([(0, False), (1, True), (2, True), (3, False), (4, True)]) == [1, 4]
+    assert rising_edges([(7, True)]) == [7]
+    assert rising_edges([]) == []
+
+
+def test_footprint_is_placed_at_the_pose():
+    corners = [(-1.0, -0.5), (2.0, -0.5), (2.0, 0.5), (-1.0, 0.5)]
+    placed = footprint_world(corners, 10.0, 20.0, math.pi / 2)
+    assert placed == pytest.approx(np.array([(10.5, 19.0), (10.5, 22.0), (9.5, 22.0), (9.5, 19.0)]))
+
+
+def test_footprints_are_spaced_by_distance_travelled():
+    # 0, 1, 2, 3, 4 m, then stopped at 4 m for three samples
+    x = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 4.0, 4.0, 4.0])
+    assert footprint_indices(x, np.zeros_like(x), 3).tolist() == [0, 2, 4]
+    assert footprint_indices(np.zeros(5), np.zeros(5), 4).tolist() == [0]
+
+
+def test_collect_tracks_per_vehicle(tmp_path):
+    path = tmp_path / "fleet.mcap"
+    synthetic_run(path, vehicles=("a", "b"), duration_s=1.0)
+    tracks, t0 = collect_tracks(path)
+    assert sorted(tracks) == ["a", "b"] and t0 == 0
+    assert len(tracks["a"].gt) == 50 and len(tracks["a"].score) == 10
+    assert tracks["b"].path is not None and tracks["b"].path.y[0] == 3.0
+
+
+def _assert_png(path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC and len(data) > 20_000
+
+
+def test_plot_with_scenario_from_metadata(tmp_path):
+    scenario = tmp_path / "plot_yard.toml"
+    scenario.write_text(SCENARIO_TOML)
+    rec = tmp_path / "run.mcap"
+    synthetic_run(rec, scenario=str(scenario))
+    out = plot_recording(rec, tmp_path / "pics" / "run.png")
+    assert out == tmp_path / "pics" / "run.png"
+    _assert_png(out)
+
+
+def test_plot_fleet_without_scenario_and_cli(tmp_path, capsys):
+    rec = tmp_path / "fleet.mcap"
+    synthetic_run(rec, vehicles=("a", "b"), scenario="no_such_scenario", duration_s=2.0)
+    png = tmp_path / "fleet.png"
+    assert main([str(rec), "-o", str(png)]) == 0
+    assert capsys.readouterr().out.strip() == str(png)
+    _assert_png(png)
+
+
+def test_plot_survives_missing_topics_and_empty_files(tmp_path):
+    only_status = tmp_path / "status.mcap"
+    rec = Recorder(only_status, RecordingInfo(start_time_ns=0, software_version="t", command_line="t"))
+    status = PlannerStatus(
+        header=Header(vehicle="v1", seq=0, stamp_ns=0), cycle_time_ns=0, active=False, reason="inactive",
+        source="stop", stage_ns=[0] * 7, chosen=-1, n_feasible=0,
+        completion=Completion(0.2, 0, 0, 0, 0, 0, 0, 0, False, False),
+    )
+    rec.write(keys.PLANNER_STATUS.for_vehicle("v1"), schemas.encode(status), log_ns=5)
+    rec.finish()
+    _assert_png(plot_recording(only_status, tmp_path / "status.png"))
+    empty = tmp_path / "empty.mcap"
+    Recorder(empty, RecordingInfo(start_time_ns=0, software_version="t", command_line="t")).finish()
+    assert plot_recording(empty, tmp_path / "empty.png").read_bytes()[:8] == PNG_MAGIC
+    assert main([str(tmp_path / "absent.mcap")]) == 2

@@ -1,0 +1,157 @@
+"""Recorder core: what goes in comes back out, with schemas, times and counts."""
+
+from __future__ import annotations
+
+import json
+
+import msgspec
+import pytest
+from mcap.reader import make_reader
+
+from common import keys, schemas
+from common.schemas import EmergencyBrake, GroundTruth, Header, VehicleState
+from services.recorder.core import (
+    COUNTS_METADATA,
+    RECORDING_METADATA,
+    Recorder,
+    RecordingInfo,
+    header_stamp_ns,
+    schema_name_of,
+)
+from services.recorder.readback import read_messages
+
+INFO = RecordingInfo(start_time_ns=123, software_version="0.1.0+test", command_line="recorder --out x", scenario="s1")
+STATE_KEY = keys.STATE.for_vehicle("v1")
+EBRAKE_KEY = keys.EBRAKE.for_vehicle("v1")
+
+
+def _state(seq: int, stamp_ns: int) -> VehicleState:
+    return VehicleState(header=Header(vehicle="v1", seq=seq, stamp_ns=stamp_ns), x=seq * 0.5, y=-1.0, psi=0.1, v=1.5, delta=0.02)
+
+
+def _write_two_topics(path) -> tuple[list[VehicleState], list[EmergencyBrake]]:
+    rec = Recorder(path, INFO)
+    states = [_state(i, 1_000 + i) for i in range(5)]
+    brakes = [EmergencyBrake(header=Header(vehicle="v1", seq=i, stamp_ns=2_000 + i), active=i == 1) for i in range(3)]
+    for i, m in enumerate(states):
+        rec.write(STATE_KEY, schemas.encode(m), log_ns=10_000 + i * 20)
+    for i, m in enumerate(brakes):
+        rec.write(EBRAKE_KEY, schemas.encode(m), log_ns=10_005 + i * 20)
+    rec.finish()
+    return states, brakes
+
+
+def test_messages_written_come_back_equal(tmp_path):
+    path = tmp_path / "run.mcap"
+    states, brakes = _write_two_topics(path)
+    back = list(read_messages(path))
+    assert [r.message for r in back if r.key == STATE_KEY] == states
+    assert [r.message for r in back if r.key == EBRAKE_KEY] == brakes
+    assert {r.schema_name for r in back} == {"VehicleState", "EmergencyBrake"}
+    # log-time order across channels: 10000, 10005, 10020, 10025, ...
+    assert [r.log_time_ns for r in back] == sorted(r.log_time_ns for r in back)
+
+
+def test_counts_per_key_in_object_and_metadata(tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, INFO)
+    for i in range(7):
+        rec.write(STATE_KEY, schemas.encode(_state(i, i)), log_ns=i)
+    rec.write(EBRAKE_KEY, schemas.encode(EmergencyBrake(header=Header(vehicle="v1", seq=0, stamp_ns=0), active=True)), 9)
+    assert rec.finish() == {STATE_KEY: 7, EBRAKE_KEY: 1}
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        stats = reader.get_summary().statistics
+    assert meta[COUNTS_METADATA] == {STATE_KEY: "7", EBRAKE_KEY: "1"}
+    assert meta[RECORDING_METADATA] == {
+        "start_time_ns": "123",
+        "software_version": "0.1.0+test",
+        "command_line": "recorder --out x",
+        "scenario": "s1",
+        "descriptor": "",
+    }
+    assert stats.message_count == 8
+
+
+def test_one_channel_per_key_with_inline_json_schema(tmp_path):
+    path = tmp_path / "run.mcap"
+    _write_two_topics(path)
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    channels = {c.topic: c for c in summary.channels.values()}
+    assert set(channels) == {STATE_KEY, EBRAKE_KEY}
+    for topic, name in ((STATE_KEY, "VehicleState"), (EBRAKE_KEY, "EmergencyBrake")):
+        ch = channels[topic]
+        assert ch.message_encoding == "json"
+        schema = summary.schemas[ch.schema_id]
+        assert (schema.name, schema.encoding) == (name, "jsonschema")
+        doc = json.loads(schema.data)
+        # Root object inline (Foxglove does not follow a root $ref).
+        assert "$ref" not in doc and doc["type"] == "object" and doc["title"] == name
+        assert "header" in doc["properties"]
+
+
+def test_unknown_key_is_recorded_schemaless(tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, INFO)
+    rec.write("fleet/v1/alive/threat", b'{"alive":true}', log_ns=5)
+    rec.write("somewhere/else", b"\x00raw", log_ns=6)
+    rec.finish()
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert sorted(c.topic for c in summary.channels.values()) == ["fleet/v1/alive/threat", "somewhere/else"]
+    assert all(c.schema_id == 0 for c in summary.channels.values())
+    assert [(r.key, r.schema_name, r.message) for r in read_messages(path)] == [
+        ("fleet/v1/alive/threat", "", b'{"alive":true}'),
+        ("somewhere/else", "", b"\x00raw"),
+    ]
+
+
+def test_publish_time_is_the_header_stamp_else_log_time(tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, INFO)
+    rec.write(STATE_KEY, schemas.encode(_state(0, 777)), log_ns=1_000)
+    rec.write("fleet/v1/x/y", b'{"no_header": 1}', log_ns=2_000)
+    rec.write("fleet/v1/x/z", b"not json", log_ns=3_000)
+    rec.write("fleet/v1/x/w", b"not json", log_ns=4_000, publish_ns=3_500)
+    rec.finish()
+    times = {r.key: (r.log_time_ns, r.publish_time_ns) for r in read_messages(path)}
+    assert times == {
+        STATE_KEY: (1_000, 777),
+        "fleet/v1/x/y": (2_000, 2_000),
+        "fleet/v1/x/z": (3_000, 3_000),
+        "fleet/v1/x/w": (4_000, 3_500),
+    }
+
+
+def test_header_stamp_parse_is_tolerant():
+    gt = GroundTruth(
+        header=Header(vehicle="a", seq=3, stamp_ns=42), x=0, y=0, psi=0, v=0, delta=0, collision=False, min_clearance_m=1
+    )
+    assert header_stamp_ns(schemas.encode(gt)) == 42
+    assert header_stamp_ns(b'{"header": {"stamp_ns": "x"}}') is None
+    assert header_stamp_ns(b"[1, 2]") is None
+    assert header_stamp_ns(b"\xff") is None
+
+
+def test_schema_names_come_from_the_key_table():
+    assert schema_name_of(keys.SDF.for_vehicle("v2")) == "SdfTile"
+    assert schema_name_of(keys.PLAN.for_vehicle("v2")) is None  # a query has two schemas
+    assert schema_name_of("fleet/v2/alive/threat") is None
+
+
+def test_never_overwrites_and_refuses_writes_after_finish(tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, INFO)
+    with pytest.raises(FileExistsError):
+        Recorder(path, INFO)
+    rec.finish()
+    assert rec.finish() == {}  # idempotent
+    with pytest.raises(RuntimeError):
+        rec.write(STATE_KEY, b"{}", log_ns=1)
+
+
+def test_recording_info_metadata_is_all_strings():
+    assert all(isinstance(v, str) for v in INFO.as_metadata().values())
+    assert msgspec.structs.asdict(INFO).keys() == INFO.as_metadata().keys()
