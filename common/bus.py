@@ -24,7 +24,7 @@ class BusConfig(msgspec.Struct, frozen=True):
 
     mode: Literal["peer", "client", "router"] = "peer"
     connect: list[str] = []
-    listen: list[str] = ["tcp/127.0.0.1:0"]
+    listen: list[str] = msgspec.field(default_factory=lambda: ["tcp/127.0.0.1:0"])
     lease_ms: int = msgspec.field(default=1000)
     multicast_scouting: bool = False
 

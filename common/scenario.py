@@ -101,6 +101,9 @@ class Actor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     loop: bool = False
     # Seeds may jitter the start time by up to this much (evaluation).
     start_jitter_s: Annotated[float, Meta(ge=0.0)] = 0.0
+    # Also hold the actor until the true vehicle footprint comes within this distance of it
+    # (m), so a crossing happens in front of the vehicle however long the stack took to start.
+    trigger_distance_m: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
 
     def __post_init__(self) -> None:
         if len(self.path) < 1:
@@ -180,3 +183,57 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     sc = msgspec.structs.replace(sc, noise=noise, source=str(path.resolve()))
     sc.vehicle_profile()  # fail at load if the profile is missing or invalid
     return sc
+
+
+def load_grid(sc: Scenario):
+    """The world's occupancy grid as a bool array (True = occupied), row 0 = south edge; None if none.
+
+    One reading for every service: `.npy` holds occupancy (0..1 floats, or 0..255
+    integers scaled by 1/255) with row 0 south; a binary `.pgm` (P5) is an image,
+    top row north, dark = occupied (the map_server convention). A cell is occupied
+    when its occupancy is >= `occupied_threshold`.
+    """
+    import numpy as np  # only scenarios with a grid need numpy here
+
+    grid = sc.world.grid
+    if grid is None:
+        return None
+    path = Path(sc.source).parent / grid.file if sc.source else Path(grid.file)
+    try:
+        if path.suffix == ".npy":
+            raw = np.load(path, allow_pickle=False)
+            occupancy = raw / 255.0 if np.issubdtype(raw.dtype, np.integer) else raw.astype(float)
+        elif path.suffix == ".pgm":
+            occupancy = _read_pgm_occupancy(path)
+        else:
+            raise ConfigError(f"world.grid.file {grid.file!r}: expected a .npy or .pgm file")
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"world.grid.file {grid.file!r}: {exc}") from None
+    if occupancy.ndim != 2 or occupancy.size == 0:
+        raise ConfigError(f"world.grid.file {grid.file!r}: expected a 2-D array, got shape {occupancy.shape}")
+    return occupancy >= grid.occupied_threshold
+
+
+def _read_pgm_occupancy(path: Path):
+    import numpy as np
+
+    data = path.read_bytes()
+    fields: list[bytes] = []
+    pos = 0
+    while len(fields) < 4:  # magic, width, height, maxval; '#' starts a comment
+        while data[pos : pos + 1].isspace():
+            pos += 1
+        if data[pos : pos + 1] == b"#":
+            pos = data.index(b"\n", pos) + 1
+            continue
+        end = pos
+        while not data[end : end + 1].isspace():
+            end += 1
+        fields.append(data[pos:end])
+        pos = end
+    if fields[0] != b"P5":
+        raise ValueError(f"not a binary PGM (magic {fields[0]!r}, expected b'P5')")
+    width, height, maxval = (int(f) for f in fields[1:])
+    dtype = np.uint8 if maxval < 256 else np.dtype(">u2")
+    pixels = np.frombuffer(data, dtype=dtype, count=width * height, offset=pos + 1).reshape(height, width)
+    return 1.0 - pixels[::-1].astype(float) / maxval

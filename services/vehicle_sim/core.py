@@ -1,0 +1,217 @@
+"""The simulated vehicle: plant, controller, command watchdog, localization, perception, ground truth.
+
+Pure and steppable in lockstep: time comes in as arguments (`dt`, `now_s`,
+seconds of sim time), randomness from the seed or Generator given at
+construction. Usage (an evaluator, the service shell)::
+
+    sim = VehicleSim(scenario, scenario.vehicle_profile(), seed=0)
+    sim.apply_trajectory(trajectory, now_s)   # whenever a Trajectory arrives
+    sim.step(0.02, now_s)                     # 50 Hz
+    sim.localization()  -> Pose               # noisy, as published on localization/state
+    sim.perception()    -> list[Obstacle]     # actors in range, noisy
+    sim.ground_truth()  -> Truth              # exact, for evaluation
+
+Controller (DESIGN.md, wire semantics): point 0 of the latest trajectory is
+the immediate command, v[0] the speed set-point and delta[0] the steering
+set-point, held until the next trajectory. Watchdog: when no trajectory
+arrived for `watchdog_timeout_s` the speed set-point is 0 (the plant brakes
+at hard_decel_mps2) and the steering angle is held.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Protocol, Sequence
+
+import msgspec
+import numpy as np
+from msgspec import Meta
+
+from common.scenario import Scenario, load_grid
+from common.schemas import Obstacle
+from common.vehicle import VehicleProfile
+from services.vehicle_sim import collision
+from services.vehicle_sim.actors import ActorTrack, build_tracks
+from services.vehicle_sim.noise import LocalizationNoise, perception_error
+from services.vehicle_sim.plant import PlantState, step_plant, wrap_angle
+from services.vehicle_sim.true_world import GridCells, TrueWorld
+
+
+class SimParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    # No fresh trajectory for this long (s): brake to a stop.
+    watchdog_timeout_s: Annotated[float, Meta(gt=0.0, le=5.0)] = 0.3
+
+
+class Pose(msgspec.Struct, frozen=True):
+    """Localization estimate (rear axle)."""
+
+    x: float
+    y: float
+    psi: float
+    v: float
+    delta: float
+
+
+class Truth(msgspec.Struct, frozen=True):
+    x: float
+    y: float
+    psi: float
+    v: float
+    delta: float
+    collision: bool
+    min_clearance_m: float  # footprint to nearest obstacle now; 0 when touching
+    distance_travelled_m: float
+    sim_time_s: float
+    watchdog: bool  # the watchdog is braking the vehicle
+    collision_count: int  # rising edges of `collision` so far
+
+
+class TrajectoryLike(Protocol):
+    v: Sequence[float]
+    delta: Sequence[float]
+
+
+class VehicleSim:
+    def __init__(
+        self,
+        scenario: Scenario,
+        profile: VehicleProfile | None = None,
+        seed: int | np.random.Generator = 0,
+        params: SimParams = SimParams(),
+    ) -> None:
+        self.scenario = scenario
+        self.profile = profile or scenario.vehicle_profile()
+        self.params = params
+        rng = np.random.default_rng(seed)
+        # Separate streams, so how often perception is read never changes the localization noise.
+        loc_rng, self._perception_rng, actor_rng = rng.spawn(3)
+        self.noise = LocalizationNoise(scenario.noise, loc_rng)
+        self.tracks: list[ActorTrack] = build_tracks(scenario.actors, actor_rng)
+        occupied = load_grid(scenario)
+        grid = None
+        if occupied is not None:
+            g = scenario.world.grid
+            grid = GridCells(occupied, g.resolution_m, g.origin)
+        self.world = TrueWorld(scenario.world, grid)
+        self._corners = np.asarray(self.profile.footprint_corners(), dtype=float)
+
+        s = scenario.start
+        self.state = PlantState(x=s.x, y=s.y, psi=wrap_angle(s.psi), v=s.v, delta=0.0)
+        self.now_s = 0.0
+        self.distance_travelled_m = 0.0
+        self.collision_count = 0
+        self._command: tuple[float, float] | None = None
+        self._command_s = -math.inf
+        self._watchdog = True
+        self._clearance_m, self._collision = 0.0, False
+        self._update_truth(self.now_s)
+
+    # -- inputs ----------------------------------------------------------
+    def apply_trajectory(self, trajectory: TrajectoryLike, now_s: float) -> str:
+        """Take point 0 of a trajectory as the command; returns '' or why it was rejected."""
+        if len(trajectory.v) == 0 or len(trajectory.delta) == 0:
+            return "empty trajectory"
+        v0, d0 = float(trajectory.v[0]), float(trajectory.delta[0])
+        if not (math.isfinite(v0) and math.isfinite(d0)):
+            return f"non-finite point 0 (v={v0}, delta={d0})"
+        self._command = (v0, d0)
+        self._command_s = now_s
+        return ""
+
+    # -- time ------------------------------------------------------------
+    def step(self, dt: float, now_s: float) -> None:
+        """Advance by dt seconds, ending at sim time now_s."""
+        if not dt > 0.0:
+            raise ValueError(f"dt={dt} must be > 0")
+        self._watchdog = self._command is None or now_s - self._command_s >= self.params.watchdog_timeout_s
+        v_cmd, delta_cmd = (0.0, self.state.delta) if self._watchdog else self._command
+        before = self.state
+        self.state = step_plant(before, v_cmd, delta_cmd, dt, self.profile)
+        self.distance_travelled_m += math.hypot(self.state.x - before.x, self.state.y - before.y)
+        self.noise.advance(dt)
+        self.now_s = now_s
+        self._update_truth(now_s)
+
+    def _update_truth(self, now_s: float) -> None:
+        fp = self.footprint()
+        for track in self.tracks:
+            if track.release_s is None:
+                p = track.pose(now_s)
+                disk = np.array([[p.x, p.y, track.actor.radius_m]])
+                track.maybe_trigger(now_s, max(collision.convex_to_disks_clearance(fp, disk), 0.0))
+        self._clearance_m = self.world.clearance(fp, self._actor_disks(now_s))
+        hit = self._clearance_m <= 0.0
+        if hit and not self._collision:
+            self.collision_count += 1
+        self._collision = hit
+
+    def _actor_disks(self, now_s: float) -> np.ndarray:
+        rows = []
+        for track in self.tracks:
+            p = track.pose(now_s)
+            rows.append((p.x, p.y, track.actor.radius_m))
+        return np.asarray(rows, dtype=float).reshape(-1, 3)
+
+    # -- outputs ---------------------------------------------------------
+    def footprint(self) -> np.ndarray:
+        """True footprint corners in the world, counter-clockwise (4, 2)."""
+        s = self.state
+        return collision.place_footprint(self._corners, s.x, s.y, s.psi)
+
+    @property
+    def watchdog(self) -> bool:
+        return self._watchdog
+
+    def localization(self) -> Pose:
+        """Noisy estimate of the state after the last step (draws noise: call once per publication)."""
+        s = self.state
+        ex, ey = self.noise.position_error()
+        return Pose(
+            x=s.x + ex,
+            y=s.y + ey,
+            psi=wrap_angle(s.psi + self.noise.heading_error()),
+            v=s.v + self.noise.speed_error(),
+            delta=s.delta,
+        )
+
+    def perception(self) -> list[Obstacle]:
+        """Actors whose disk comes within the sensor range of the rear axle, in the world frame, noisy."""
+        s, bias = self.state, self.noise.bias
+        out = []
+        for track in self.tracks:
+            a, p = track.actor, track.pose(self.now_s)
+            if math.hypot(p.x - s.x, p.y - s.y) - a.radius_m > self.scenario.perception.range_m:
+                continue
+            ex, ey = perception_error(self.scenario.noise, self._perception_rng)
+            out.append(
+                Obstacle(
+                    id=a.id,
+                    kind=a.kind,
+                    x=p.x + float(bias[0]) + ex,
+                    y=p.y + float(bias[1]) + ey,
+                    radius_m=a.radius_m,
+                    vx=p.vx,
+                    vy=p.vy,
+                )
+            )
+        return out
+
+    def actor_poses(self) -> dict[str, tuple[float, float, float]]:
+        """True actor disks now: id -> (x, y, radius_m) (evaluation pictures)."""
+        return {t.actor.id: (p.x, p.y, t.actor.radius_m) for t in self.tracks for p in [t.pose(self.now_s)]}
+
+    def ground_truth(self) -> Truth:
+        s = self.state
+        return Truth(
+            x=s.x,
+            y=s.y,
+            psi=s.psi,
+            v=s.v,
+            delta=s.delta,
+            collision=self._collision,
+            min_clearance_m=self._clearance_m,
+            distance_travelled_m=self.distance_travelled_m,
+            sim_time_s=self.now_s,
+            watchdog=self._watchdog,
+            collision_count=self.collision_count,
+        )
