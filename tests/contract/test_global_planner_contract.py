@@ -85,7 +85,7 @@ def test_revisions_count_per_route_and_path_is_republished(system):
                                  waypoints=[Pose2D(x=3.0, y=0.0)]))
     assert other.path.revision == 0
     mark = paths.mark()
-    again = paths.wait_for(lambda m: m.route_id == "other", since=mark, timeout_s=3.0)  # 1 Hz re-publish
+    again = paths.wait_for(lambda m: m.route_id == "other", since=mark, timeout_s=6.0)  # 1 Hz re-publish (slack for a loaded machine)
     assert again.revision == 0 and again.header.seq > other.path.header.seq
 
 

@@ -1,0 +1,412 @@
+"""Start a deployment descriptor's processes, watch them, stop them cleanly.
+
+`steerstack launch DESCRIPTOR` and the Python API (`Deployment`, used by the
+demo and the integration tests). Start order: the router (when the descriptor
+starts one), then each [[process]] in file order; a process counts as started
+when its liveliness token `fleet/{vehicle}/alive/{service}` is up for every
+vehicle it serves. Stop order is the reverse, SIGINT first, SIGKILL after a
+timeout. Children are started with subprocess (a Zenoh session must never
+cross a fork) in their own process group, so a terminal Ctrl-C reaches only
+the launcher, which then stops them in order.
+
+A run is named `<scenario or descriptor>-<UTC time>`; each child's output goes
+to `recordings/<run>/logs/<name>.log` and the recorder (any process of the
+`recorder` service) is told to write `recordings/<run>.mcap` and to store the
+descriptor in it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from common import keys, logs
+from common.bus import Bus, BusConfig
+from common.config import ConfigError
+from common.scenario import Scenario, load_scenario
+from deploy.descriptor import (
+    Descriptor,
+    ProcessSpec,
+    join_endpoint,
+    load_descriptor,
+    module_exists,
+    override,
+    split_endpoint,
+)
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+ROUTER_START_TIMEOUT_S = 10.0
+LOG_TAIL_LINES = 15
+
+# on_progress(name, event, seconds since that process was started); events: "starting", "alive".
+ProgressCallback = Callable[[str, str, float], None]
+
+
+class LaunchError(RuntimeError):
+    """A process did not start: it exited, or its liveliness token did not appear in time."""
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log_path: Path
+    alive_keys: list[str]
+    start_timeout_s: float
+    popen: subprocess.Popen | None = None
+    killed: bool = False  # ended on purpose with Deployment.kill
+    stop_requested: bool = False  # the launcher sent SIGINT; an exit before that is a crash
+    forced: bool = False  # needed SIGKILL to stop
+
+    @property
+    def returncode(self) -> int | None:
+        return None if self.popen is None else self.popen.poll()
+
+
+@dataclass
+class _Liveliness:
+    """The liveliness tokens currently up, fed by a liveliness subscriber."""
+
+    up: set[str] = field(default_factory=set)
+    changed: threading.Condition = field(default_factory=threading.Condition)
+
+    def update(self, key: str, alive: bool) -> None:
+        with self.changed:
+            (self.up.add if alive else self.up.discard)(key)
+            self.changed.notify_all()
+
+    def all_up(self, wanted: list[str]) -> bool:
+        with self.changed:
+            return all(k in self.up for k in wanted)
+
+
+def free_port(host: str) -> int:
+    """A port free right now on `host` (the router binds it a moment later)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def tcp_reachable(host: str, port: int, timeout_s: float = 0.5) -> bool:
+    # A router listening on all interfaces is reached through loopback.
+    host = {"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return True
+    except OSError:
+        return False
+
+
+def log_tail(path: Path, lines: int = LOG_TAIL_LINES) -> str:
+    try:
+        text = path.read_text(errors="replace")
+    except FileNotFoundError:
+        return "(no log)"
+    return "\n".join(text.splitlines()[-lines:]) or "(empty log)"
+
+
+def run_name(desc: Descriptor) -> str:
+    base = Path(desc.scenario).stem if desc.scenario else desc.name or "run"
+    return f"{base}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
+
+
+class Deployment:
+    """The processes of one descriptor; as a context manager, leaving the block stops them.
+
+    Usage is in deploy/README.md ("What a launch does").
+    """
+
+    def __init__(
+        self,
+        descriptor: Descriptor,
+        *,
+        run: str | None = None,
+        recordings_dir: Path = Path("recordings"),
+        host: str | None = None,
+        stop_timeout_s: float = 10.0,
+        on_progress: ProgressCallback | None = None,
+    ) -> None:
+        self.descriptor = descriptor
+        self.scenario: Scenario | None = load_scenario(descriptor.scenario) if descriptor.scenario else None
+        self.run = run or run_name(descriptor)
+        self.run_dir = Path(recordings_dir) / self.run
+        self.log_dir = self.run_dir / "logs"
+        self.mcap_path = Path(recordings_dir) / f"{self.run}.mcap"
+        self.stop_timeout_s = stop_timeout_s
+        self.on_progress = on_progress
+        # The router lives on the edge host: a vehicle-host launch connects to it.
+        self.starts_router = descriptor.bus.start_router and host in (None, "edge")
+        self.processes = [p for p in descriptor.process if host is None or p.host == host]
+        self.router_endpoint = descriptor.bus.router
+        self.children: list[Child] = []
+        self._bus: Bus | None = None
+        self._liveliness = _Liveliness()
+
+    # -- start ---------------------------------------------------------------
+    def start(self) -> None:
+        """Start the router and every process, each after the previous is alive.
+
+        Raises LaunchError (naming the process, with its log tail); call
+        stop() afterwards either way (the `with` block does).
+        """
+        for proc in self.processes:
+            if not module_exists(proc.module_name):
+                raise LaunchError(f"process {proc.name!r}: module {proc.module_name} not found")
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        host, port = split_endpoint(self.router_endpoint)
+        if port == 0:
+            if not self.starts_router:
+                raise LaunchError(f"bus.router {self.router_endpoint}: port 0 needs a launch that starts the router")
+            self.router_endpoint = join_endpoint(host, free_port(host))
+            port = split_endpoint(self.router_endpoint)[1]
+        if self.starts_router:
+            router = self._spawn(
+                "router",
+                ["-m", "deploy.router", "--listen", self.router_endpoint,
+                 "--lease-ms", str(self.descriptor.bus.lease_ms)],
+                alive_keys=[],
+                start_timeout_s=ROUTER_START_TIMEOUT_S,
+            )
+            self._wait_started(router, lambda: tcp_reachable(host, port))
+        elif not tcp_reachable(host, port, timeout_s=2.0):
+            raise LaunchError(f"no router reachable at {self.router_endpoint} (this launch does not start one)")
+        self._bus = Bus(
+            BusConfig(mode="peer", connect=[self.router_endpoint], lease_ms=self.descriptor.bus.lease_ms),
+            logs.get("launcher"),
+        )
+        self._bus.watch_alive(keys.alive_any(), self._liveliness.update)
+        for proc in self.processes:
+            child = self._spawn(
+                proc.name,
+                self._process_args(proc),
+                alive_keys=self.descriptor.alive_keys(proc),
+                start_timeout_s=proc.start_timeout_s,
+            )
+            self._wait_started(child, lambda c=child: self._liveliness.all_up(c.alive_keys))
+
+    def _process_args(self, proc: ProcessSpec) -> list[str]:
+        args = ["-m", proc.module_name]
+        for v in self.descriptor.vehicles_of(proc):
+            args += ["--vehicle", v]
+        args += ["--connect", self.router_endpoint, "--mode", self.descriptor.bus.mode,
+                 "--lease-ms", str(self.descriptor.bus.lease_ms)]
+        if self.scenario is not None:
+            args += ["--scenario", self.scenario.source]
+        if proc.service_name == "recorder":
+            args += ["--out", str(self.mcap_path)]
+            if self.descriptor.source:
+                args += ["--descriptor", self.descriptor.source]
+        return args + list(proc.args)
+
+    def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float) -> Child:
+        child = Child(name, [sys.executable, *args], self.log_dir / f"{name}.log", alive_keys, start_timeout_s)
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        # Children import the stack from this checkout even when it is not installed.
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
+        if self.on_progress:
+            self.on_progress(name, "starting", 0.0)
+        with open(child.log_path, "ab") as log:
+            child.popen = subprocess.Popen(
+                child.argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env, process_group=0
+            )
+        self.children.append(child)
+        return child
+
+    def _wait_started(self, child: Child, ready: Callable[[], bool]) -> None:
+        t0 = time.monotonic()
+        while not ready():
+            if child.returncode is not None:
+                raise LaunchError(
+                    f"{child.name} exited with code {child.returncode} while starting; "
+                    f"{child.log_path}:\n{log_tail(child.log_path)}"
+                )
+            if time.monotonic() - t0 > child.start_timeout_s:
+                raise LaunchError(
+                    f"{child.name} did not come up within {child.start_timeout_s:g} s "
+                    f"(waiting for {', '.join(child.alive_keys) or 'its listener'}); "
+                    f"{child.log_path}:\n{log_tail(child.log_path)}"
+                )
+            with self._liveliness.changed:
+                self._liveliness.changed.wait(0.05)
+        if self.on_progress:
+            self.on_progress(child.name, "alive", time.monotonic() - t0)
+
+    # -- while running -----------------------------------------------------------
+    @property
+    def bus(self) -> Bus:
+        if self._bus is None:
+            raise RuntimeError("the deployment is not started")
+        return self._bus
+
+    def child(self, name: str) -> Child:
+        for c in self.children:
+            if c.name == name:
+                return c
+        raise KeyError(f"no process {name!r}; started: {[c.name for c in self.children]}")
+
+    def alive(self) -> dict[str, bool]:
+        """Per started process: running, and (for services) all its liveliness tokens up."""
+        return {
+            c.name: c.returncode is None and self._liveliness.all_up(c.alive_keys) for c in self.children
+        }
+
+    def crashed(self) -> list[str]:
+        """Processes that died before being asked to stop, or stopped with a non-zero code.
+
+        Processes ended on purpose with kill() are not counted.
+        """
+        return [
+            c.name
+            for c in self.children
+            if not c.killed and c.returncode is not None and (not c.stop_requested or c.returncode != 0)
+        ]
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        """Signal one process on purpose (fault tests); its exit is then not a crash."""
+        c = self.child(name)
+        c.killed = True
+        if c.returncode is None:
+            c.popen.send_signal(sig)
+
+    def wait(self, until: Callable[[], bool] | None = None, timeout_s: float | None = None, poll_s: float = 0.1) -> str:
+        """Block until `until()` is true ("condition"), the timeout ("timeout") or a crash ("crashed")."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            if self.crashed():
+                return "crashed"
+            if until is not None and until():
+                return "condition"
+            if deadline is not None and time.monotonic() >= deadline:
+                return "timeout"
+            time.sleep(poll_s)
+
+    # -- stop ----------------------------------------------------------------
+    def stop(self) -> dict[str, int]:
+        """Stop every process in reverse start order; returns each one's exit code."""
+        routers = [c for c in self.children if c.name == "router"]
+        for c in reversed([c for c in self.children if c.name != "router"]):
+            self._stop_child(c)
+        # The launcher's own session goes before the router it is linked through.
+        if self._bus is not None:
+            self._bus.close()
+            self._bus = None
+        for c in routers:
+            self._stop_child(c)
+        return {c.name: c.returncode for c in self.children}
+
+    def _stop_child(self, c: Child) -> None:
+        if c.returncode is not None:
+            return
+        c.stop_requested = True
+        c.popen.send_signal(signal.SIGINT)
+        try:
+            c.popen.wait(self.stop_timeout_s)
+        except subprocess.TimeoutExpired:
+            c.forced = True
+            c.popen.kill()
+            c.popen.wait()
+
+    def failure_report(self) -> list[str]:
+        """One paragraph per crashed process: what happened and the tail of its log."""
+        out = []
+        for name in self.crashed():
+            c = self.child(name)
+            if c.forced:
+                what = f"did not stop within {self.stop_timeout_s:g} s and was killed"
+            elif not c.stop_requested:
+                what = f"died early with exit code {c.returncode}"
+            else:
+                what = f"exited with code {c.returncode}"
+            out.append(f"{name} {what}; {c.log_path}:\n{log_tail(c.log_path)}")
+        return out
+
+    def __enter__(self) -> "Deployment":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+# -- steerstack launch -------------------------------------------------------------
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="steerstack launch", description="start the processes of a deployment descriptor")
+    p.add_argument("descriptor", help="descriptor name (default, fleet) or path to a .toml")
+    p.add_argument("--scenario", help="scenario name or path (overrides the descriptor's)")
+    p.add_argument("--vehicle", action="append", help="vehicle id (overrides the descriptor's list); repeatable")
+    p.add_argument("--host", choices=["vehicle", "edge"], help="start only the processes of this host label")
+    p.add_argument("--timeout", type=float, help="stop after this many seconds (default: run until Ctrl-C)")
+    p.add_argument("--recordings", type=Path, default=Path("recordings"), help="where runs land")
+    return p
+
+
+def progress_printer(console):
+    """An on_progress callback that prints one line per started process."""
+
+    def show(name: str, event: str, elapsed_s: float) -> None:
+        if event == "starting":
+            console.print(f"[dim]starting[/dim] {name} ...")
+        else:
+            console.print(f"[green]alive[/green]    {name} [dim]({elapsed_s:.1f} s)[/dim]")
+
+    return show
+
+
+def _interrupt(*_) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    args = parser().parse_args(argv)
+    console = Console(stderr=True)
+    logs.configure("warning")
+    try:
+        desc = override(load_descriptor(args.descriptor), scenario=args.scenario, vehicles=args.vehicle)
+        dep = Deployment(desc, recordings_dir=args.recordings, host=args.host, on_progress=progress_printer(console))
+    except ConfigError as exc:
+        console.print(f"[red]launch: {exc}[/red]")
+        return 2
+    signal.signal(signal.SIGTERM, _interrupt)
+    ended = "interrupted"
+    try:
+        with console.status(f"launching {desc.name} ({len(dep.processes)} processes)"):
+            dep.start()
+        console.print(f"[bold]running[/bold] {dep.run} via {dep.router_endpoint}; logs in {dep.log_dir}; Ctrl-C stops")
+        ended = dep.wait(timeout_s=args.timeout)
+    except KeyboardInterrupt:
+        pass
+    except LaunchError as exc:
+        ended = "start failed"
+        console.print(f"[red]{exc}[/red]")
+    finally:
+        # A second Ctrl-C must not cut the orderly stop short.
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        with console.status("stopping"):
+            codes = dep.stop()
+    table = Table(title=f"launch ended: {ended}", caption=dep.run)
+    for col in ("process", "exit code", "status"):
+        table.add_column(col)
+    crashed = set(dep.crashed())
+    for name, rc in codes.items():
+        table.add_row(name, str(rc), "[red]crashed[/red]" if name in crashed else "ok")
+    console.print(table)
+    if dep.mcap_path.exists():
+        console.print(f"recording: {dep.mcap_path}")
+    for paragraph in dep.failure_report():
+        console.print(f"[red]{paragraph}[/red]", highlight=False)
+    return 1 if crashed or ended == "start failed" else 0

@@ -1,0 +1,182 @@
+"""The launcher against the real router and stand-in services (tests/integration/dummy_service.py).
+
+Each test starts real processes on a free loopback port and stops them with
+SIGINT; the stand-in declares its liveliness token through common.runner like
+every service, and can be told to start slowly, crash or stop slowly.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from common.config import decode_mapping
+from deploy.descriptor import Descriptor
+from deploy.launcher import REPO_ROOT, Deployment, LaunchError
+
+pytestmark = pytest.mark.integration
+
+DUMMY = "tests.integration.dummy_service"
+
+
+def descriptor(*processes: dict, vehicles=("a", "b")) -> Descriptor:
+    """A descriptor of dummy processes; each dict is a [[process]] with `args` for the dummy."""
+    procs = [
+        {**p, "module": DUMMY, "args": ["--service-name", p["name"], *p.get("args", [])]} for p in processes
+    ]
+    return decode_mapping({"vehicles": list(vehicles), "process": procs, "name": "t"}, Descriptor)
+
+
+def events_recorder():
+    events: list[tuple[str, str, float]] = []
+    return events, lambda name, event, elapsed: events.append((name, event, elapsed))
+
+
+def log_events(path: Path) -> dict[str, str]:
+    """event -> timestamp of the structlog JSON lines in a child's log."""
+    out = {}
+    for line in path.read_text().splitlines():
+        if line.startswith("{"):
+            rec = json.loads(line)
+            out[rec["event"]] = rec["timestamp"]
+    return out
+
+
+@pytest.mark.timeout(60)
+def test_each_process_starts_after_the_previous_is_alive_and_all_stop_cleanly(tmp_path):
+    events, on_progress = events_recorder()
+    desc = descriptor({"name": "first", "args": ["--start-delay-s", "1.0"]}, {"name": "second", "vehicles": ["b"]})
+    with Deployment(desc, recordings_dir=tmp_path, on_progress=on_progress) as dep:
+        dep.start()
+        assert [(n, e) for n, e, _ in events] == [
+            ("router", "starting"), ("router", "alive"),
+            ("first", "starting"), ("first", "alive"),
+            ("second", "starting"), ("second", "alive"),
+        ]
+        assert events[3][2] >= 1.0  # the launcher waited for first's slow token
+        assert dep.router_endpoint.startswith("tcp/127.0.0.1:") and not dep.router_endpoint.endswith(":0")
+        assert dep.bus.alive_now("fleet/*/alive/*") == [
+            "fleet/a/alive/first", "fleet/b/alive/first", "fleet/b/alive/second",
+        ]
+        assert dep.alive() == {"router": True, "first": True, "second": True}
+        assert dep.wait(timeout_s=0.5) == "timeout"
+        codes = dep.stop()
+    assert codes == {"router": 0, "first": 0, "second": 0}
+    assert dep.crashed() == [] and dep.failure_report() == []
+    logs = {n: log_events(dep.log_dir / f"{n}.log") for n in ("first", "second")}
+    assert logs["second"]["stopping"] < logs["first"]["stopping"]  # reverse start order
+    assert (tmp_path / dep.run / "logs" / "router.log").exists()
+
+
+@pytest.mark.timeout(60)
+def test_a_child_that_dies_while_starting_stops_the_launch_and_is_named(tmp_path):
+    desc = descriptor({"name": "ok"}, {"name": "broken", "args": ["--crash-at-start"]}, {"name": "never"})
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        with pytest.raises(LaunchError, match=r"broken exited with code 3 while starting"):
+            dep.start()
+    assert [c.name for c in dep.children] == ["router", "ok", "broken"]  # `never` was not started
+    assert dep.crashed() == ["broken"]
+    assert dep.child("ok").returncode == 0
+
+
+@pytest.mark.timeout(60)
+def test_a_child_that_crashes_while_running_ends_the_wait_and_is_reported(tmp_path):
+    desc = descriptor({"name": "steady"}, {"name": "flaky", "args": ["--crash-after-s", "0.5"]})
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        dep.start()
+        assert dep.wait(timeout_s=20) == "crashed"
+        assert dep.crashed() == ["flaky"]
+        assert dep.alive()["flaky"] is False
+    assert dep.child("flaky").returncode == 3
+    assert dep.crashed() == ["flaky"]
+    (report,) = dep.failure_report()
+    assert report.startswith("flaky died early with exit code 3")
+    assert '"event": "started"' in report  # the tail of its log
+
+
+@pytest.mark.timeout(60)
+def test_a_child_whose_token_never_appears_times_out(tmp_path):
+    desc = descriptor({"name": "slow", "args": ["--start-delay-s", "30"], "start_timeout_s": 1.0})
+    t0 = time.monotonic()
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        with pytest.raises(LaunchError, match=r"slow did not come up within 1 s \(waiting for fleet/a/alive/slow"):
+            dep.start()
+    assert time.monotonic() - t0 < 15
+
+
+@pytest.mark.timeout(60)
+def test_a_child_that_ignores_sigint_too_long_is_killed_and_reported(tmp_path):
+    desc = descriptor({"name": "sticky", "args": ["--stop-delay-s", "20"]})
+    with Deployment(desc, recordings_dir=tmp_path, stop_timeout_s=1.0) as dep:
+        dep.start()
+    assert dep.child("sticky").returncode == -signal.SIGKILL
+    assert dep.child("router").returncode == 0
+    assert dep.crashed() == ["sticky"]
+    assert "did not stop within 1 s and was killed" in dep.failure_report()[0]
+
+
+@pytest.mark.timeout(60)
+def test_a_process_killed_on_purpose_is_not_a_crash(tmp_path):
+    desc = descriptor({"name": "victim"}, {"name": "witness"})
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        dep.start()
+        dep.kill("victim")
+        assert dep.wait(until=lambda: not dep.alive()["victim"], timeout_s=10) == "condition"
+        assert dep.bus.alive_now("fleet/*/alive/*") == ["fleet/a/alive/witness", "fleet/b/alive/witness"]
+        assert dep.crashed() == []
+    assert dep.stop()["victim"] == -signal.SIGKILL
+    assert dep.crashed() == []
+
+
+def write_descriptor(tmp_path: Path, *extra_args: str) -> Path:
+    path = tmp_path / "desc.toml"
+    path.write_text(
+        'vehicles = ["a"]\n'
+        f'[[process]]\nname = "one"\nmodule = "{DUMMY}"\nargs = ["--service-name", "one"]\n'
+        f'[[process]]\nname = "two"\nmodule = "{DUMMY}"\nargs = {json.dumps(["--service-name", "two", *extra_args])}\n'
+    )
+    return path
+
+
+def launch_cli(tmp_path: Path, *args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "deploy.cli", "launch", *args, "--recordings", str(tmp_path / "rec")],
+        cwd=REPO_ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+@pytest.mark.timeout(90)
+def test_launch_command_exits_non_zero_and_names_the_crashed_child(tmp_path):
+    proc = launch_cli(tmp_path, str(write_descriptor(tmp_path, "--crash-after-s", "0.5")), "--timeout", "20")
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 1, out
+    assert "two died early with exit code 3" in out
+    assert "crashed" in out
+
+
+@pytest.mark.timeout(90)
+def test_launch_command_stops_everything_on_ctrl_c_and_exits_zero(tmp_path):
+    proc = launch_cli(tmp_path, str(write_descriptor(tmp_path)))
+    logs = None
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and logs is None:
+        found = list((tmp_path / "rec").glob("desc-*/logs/two.log"))
+        if found and "started" in log_events(found[0]):
+            logs = found[0].parent
+        time.sleep(0.1)
+    assert logs is not None, "the launch never got to `two`"
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    for name in ("one", "two"):
+        assert "stopping" in log_events(logs / f"{name}.log")
+    assert "interrupted" in out

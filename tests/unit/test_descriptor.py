@@ -1,0 +1,122 @@
+"""Deployment descriptors: the shipped files load; a bad value names its field and range."""
+
+from __future__ import annotations
+
+import pytest
+
+from common.config import ConfigError
+from deploy.descriptor import (
+    BusSection,
+    join_endpoint,
+    load_descriptor,
+    override,
+    split_endpoint,
+)
+
+SERVICES = ["recorder", "vehicle_sim", "threat", "global_planner", "local_planner", "mission_manager"]
+
+
+def write(tmp_path, text: str):
+    path = tmp_path / "d.toml"
+    path.write_text(text)
+    return path
+
+
+def test_default_descriptor_is_the_whole_stack_for_one_vehicle():
+    d = load_descriptor("default")
+    assert d.name == "default"
+    assert d.vehicles == ["amr1"]
+    assert d.scenario == "warehouse_aisle"
+    assert d.bus == BusSection()  # loopback, free port, launcher starts the router
+    assert [p.name for p in d.process] == SERVICES
+    assert {p.name: p.host for p in d.process}["local_planner"] == "vehicle"
+    assert d.alive_keys(d.process[0]) == ["fleet/amr1/alive/recorder"]
+
+
+def test_fleet_descriptor_serves_both_vehicles_from_one_process_per_service():
+    d = load_descriptor("fleet")
+    assert d.vehicles == ["amr1", "amr2"]
+    assert [p.name for p in d.process] == SERVICES
+    threat = next(p for p in d.process if p.name == "threat")
+    assert d.alive_keys(threat) == ["fleet/amr1/alive/threat", "fleet/amr2/alive/threat"]
+
+
+def test_defaults_fill_module_service_and_vehicles(tmp_path):
+    d = load_descriptor(write(tmp_path, 'vehicles = ["a", "b"]\n[[process]]\nname = "threat"\n'))
+    p = d.process[0]
+    assert (p.service_name, p.module_name, d.vehicles_of(p)) == ("threat", "services.threat", ["a", "b"])
+    assert p.args == [] and p.host == "edge" and p.start_timeout_s == 30.0
+    assert d.name == "d" and d.source.endswith("d.toml")
+
+
+def test_swapped_module_keeps_the_service_name(tmp_path):
+    d = load_descriptor(write(tmp_path, '[[process]]\nname = "threat"\nmodule = "ai_threat.service"\n'))
+    assert d.alive_keys(d.process[0]) == ["fleet/amr1/alive/threat"]
+    assert d.process[0].module_name == "ai_threat.service"
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('[[process]]\nname = "x"\nstart_timeout_s = 0\n', ["$.process[0].start_timeout_s", "> 0.0"]),
+        ('[[process]]\nname = "x"\nstart_timeout_s = 601\n', ["$.process[0].start_timeout_s", "<= 600.0"]),
+        ("[bus]\nlease_ms = 50\n", ["$.bus.lease_ms", ">= 100"]),
+        ('[[process]]\nname = "x"\nhost = "cloud"\n', ["$.process[0]", "host 'cloud'", "('vehicle', 'edge')"]),
+        ('[bus]\nmode = "router"\n', ["$.bus", "bus.mode 'router'", "('peer', 'client')"]),
+        ('[[process]]\nname = "x/y"\n', ["$.process[0].name"]),
+        ("vehicles = []\n", ["$.vehicles", "length >= 1"]),
+        ('[[process]]\nname = "x"\ncolour = "red"\n', ["colour", "$.process[0]"]),
+        ('[bus]\nrouter = "udp/127.0.0.1:7447"\n', ["bus.router", "tcp/HOST:PORT"]),
+        ('[bus]\nrouter = "tcp/127.0.0.1:70000"\n', ["bus.router", "[0, 65535]"]),
+        ('[bus]\nrouter = "tcp/127.0.0.1:0"\nstart_router = false\n', ["bus.router", "start_router"]),
+        ('[[process]]\nname = "x"\nvehicles = ["amr9"]\n', ["'amr9'", "vehicles"]),
+        ('[[process]]\nname = "x"\n[[process]]\nname = "x"\n', ["'x'", "unique"]),
+        ('[[process]]\nname = "router"\n', ["'router'"]),
+        ('[[process]]\nname = "x"\nmodule = "not a module"\n', ["module", "dotted"]),
+        (
+            '[[process]]\nname = "t1"\nservice = "threat"\n[[process]]\nname = "t2"\nservice = "threat"\n',
+            ["'t1'", "'t2'", "threat", "'amr1'"],
+        ),
+    ],
+)
+def test_bad_descriptor_names_the_field(tmp_path, text, words):
+    with pytest.raises(ConfigError) as err:
+        load_descriptor(write(tmp_path, text))
+    message = str(err.value)
+    assert "d.toml" in message
+    for w in words:
+        assert w in message
+
+
+def test_one_service_may_be_split_over_processes_by_vehicle(tmp_path):
+    text = (
+        'vehicles = ["a", "b"]\n'
+        '[[process]]\nname = "sim_a"\nservice = "vehicle_sim"\nvehicles = ["a"]\nhost = "vehicle"\n'
+        '[[process]]\nname = "sim_b"\nservice = "vehicle_sim"\nvehicles = ["b"]\nhost = "vehicle"\n'
+    )
+    d = load_descriptor(write(tmp_path, text))
+    assert [d.alive_keys(p) for p in d.process] == [["fleet/a/alive/vehicle_sim"], ["fleet/b/alive/vehicle_sim"]]
+    assert d.process[0].module_name == "services.vehicle_sim"
+
+
+def test_unknown_descriptor_name_lists_the_known_ones():
+    with pytest.raises(ConfigError, match="default, fleet"):
+        load_descriptor("nope")
+
+
+def test_overrides_are_validated_again(tmp_path):
+    d = load_descriptor(write(tmp_path, 'vehicles = ["a", "b"]\n[[process]]\nname = "x"\nvehicles = ["b"]\n'))
+    assert override(d, scenario="field_headland").scenario == "field_headland"
+    assert override(d, vehicles=["b", "c"]).vehicles == ["b", "c"]
+    assert override(d) is d
+    with pytest.raises(ConfigError, match="'b'"):
+        override(d, vehicles=["a"])
+
+
+@pytest.mark.parametrize(
+    "endpoint, host, port",
+    [("tcp/127.0.0.1:7447", "127.0.0.1", 7447), ("tcp/[::1]:0", "::1", 0), ("tcp/edge-host:7447", "edge-host", 7447)],
+)
+def test_endpoints_split_and_join(endpoint, host, port):
+    assert split_endpoint(endpoint) == (host, port)
+    assert join_endpoint(host, port) == endpoint
