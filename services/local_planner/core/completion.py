@@ -2,8 +2,10 @@
 
 Membership breakpoints are per mission context (DESIGN.md defaults follow
 the paper's text). passedGoal needs both the final waypoint and the
-lookahead goal behind the vehicle (the paper's double confirmation), and the
-vehicle on the final direction segment (a cusp is not the goal).
+lookahead goal behind the vehicle (the paper's double confirmation), the
+vehicle on the final direction segment (a cusp is not the goal), and the
+route covered (progress >= progress_full): mid-route, a vehicle that swung
+wide in a U-turn can have both points behind it without having arrived.
 """
 
 from __future__ import annotations

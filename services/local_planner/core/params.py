@@ -89,8 +89,9 @@ class ContextParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         ]
         for lo, hi in pairs:
             a, b = getattr(self, lo), getattr(self, hi)
-            if a > b or (lo != "lookahead_min_m" and a == b):
-                raise ValueError(f"{lo}={a} must be < {hi}={b}")
+            equal_ok = lo == "lookahead_min_m"  # a fixed lookahead is allowed
+            if a > b or (not equal_ok and a == b):
+                raise ValueError(f"{lo}={a} must be {'<=' if equal_ok else '<'} {hi}={b}")
 
 
 class OptimizerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

@@ -354,8 +354,10 @@ class Planner:
                     travel: float) -> tuple[CompletionResult, PlannerState]:
         p = pp.path
         gx, gy = float(p.x[-1]), float(p.y[-1])
-        passed = (pp.is_final_segment(st.pointer) and is_behind(gx, gy, s.x, s.y, travel)
-                  and is_behind(goal.x, goal.y, s.x, s.y, travel))
+        # Overshoot is only meaningful once the route is covered: a vehicle that has
+        # swung wide, mid-route, can have both points "behind" it (seen on a headland turn).
+        passed = (pp.is_final_segment(st.pointer) and st.progress >= self.params.context.progress_full
+                  and is_behind(gx, gy, s.x, s.y, travel) and is_behind(goal.x, goal.y, s.x, s.y, travel))
         result = evaluate_completion(math.hypot(gx - s.x, gy - s.y), s.v, st.progress, passed, self.params.context)
         if result.completed:
             st = replace(st, completed=True)

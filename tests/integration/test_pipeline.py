@@ -1,0 +1,126 @@
+"""The whole stack as separate processes over a real Zenoh session, end to end.
+
+Scenario runs go through `steerstack demo` (the README's main job) and are
+then checked from their MCAP recording; fault runs use the launcher's
+Deployment directly and kill or stop one process mid-mission.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+
+from common import keys, logs
+from common.schemas import (
+    EmergencyBrake,
+    GroundTruth,
+    MissionReply,
+    PlannerStatus,
+    Trajectory,
+)
+from deploy import demo
+from deploy.descriptor import load_descriptor, override
+from deploy.launcher import Deployment
+from services.recorder.readback import read_messages
+
+pytestmark = pytest.mark.integration
+VEHICLE = "amr1"
+
+EVERY_TOPIC = {t.for_vehicle(VEHICLE) for t in keys.TOPICS if t.kind == "pub"}
+
+
+def run_demo(scenario: str, recordings: Path) -> tuple[int, Path]:
+    rc = demo.main(["--scenario", scenario, "--recordings", str(recordings)])
+    (mcap,) = sorted(recordings.glob("*.mcap"))
+    return rc, mcap
+
+
+def messages(mcap: Path) -> dict[str, list]:
+    by_key: dict[str, list] = {}
+    for m in read_messages(mcap):
+        assert not isinstance(m.message, bytes) or "/alive/" in m.key, f"{m.key} did not decode against {m.schema_name}"
+        by_key.setdefault(m.key, []).append(m)
+    return by_key
+
+
+@pytest.mark.timeout(420)
+@pytest.mark.parametrize("scenario", ["warehouse_aisle", "field_headland", "construction_pedestrian"])
+def test_scenario_completes_without_collision(scenario, tmp_path):
+    rc, mcap = run_demo(scenario, tmp_path)
+    by_key = messages(mcap)
+    truth = [m.message for m in by_key[keys.GROUND_TRUTH.for_vehicle(VEHICLE)]]
+    assert not any(t.collision for t in truth), "ground truth saw a collision"
+    assert rc == 0, f"demo exit {rc}: see {tmp_path}"
+    missing = EVERY_TOPIC - set(by_key)
+    assert not missing, f"topics never recorded: {sorted(missing)}"
+    if scenario == "construction_pedestrian":
+        ebrakes = [m.message for m in by_key[keys.EBRAKE.for_vehicle(VEHICLE)]]
+        assert any(isinstance(e, EmergencyBrake) and e.active for e in ebrakes), "the pedestrian never raised the e-brake"
+        trajs = [m for m in by_key[keys.TRAJECTORY.for_vehicle(VEHICLE)] if m.message.source == "ebrake"]
+        assert trajs and all(v == 0.0 for v in trajs[0].message.v)
+        # The vehicle executed it: the true speed falls to ~0 within 2 s of the first e-brake trajectory.
+        t0 = trajs[0].log_time_ns
+        after = [t for m, t in zip(by_key[keys.GROUND_TRUTH.for_vehicle(VEHICLE)], truth) if t0 < m.log_time_ns < t0 + 2e9]
+        assert min(abs(t.v) for t in after) < 0.05
+
+
+def start_mission(dep: Deployment) -> None:
+    reply = dep.bus.request(keys.MISSION_COMMAND.for_vehicle(VEHICLE), demo.mission_request(dep.scenario, dep.run),
+                            MissionReply, timeout_s=10.0)
+    assert reply.ok, reply.reason
+
+
+class Watch:
+    def __init__(self, bus) -> None:
+        self.truth: list[tuple[float, GroundTruth]] = []
+        self.trajs: list[tuple[float, Trajectory]] = []
+        self.status: list[PlannerStatus] = []
+        bus.subscribe(keys.GROUND_TRUTH.for_vehicle(VEHICLE), GroundTruth, lambda m: self.truth.append((time.monotonic(), m)))
+        bus.subscribe(keys.TRAJECTORY.for_vehicle(VEHICLE), Trajectory, lambda m: self.trajs.append((time.monotonic(), m)))
+        bus.subscribe(keys.PLANNER_STATUS.for_vehicle(VEHICLE), PlannerStatus, self.status.append)
+
+    def speed(self) -> float:
+        return abs(self.truth[-1][1].v) if self.truth else 0.0
+
+    def wait_moving(self, dep: Deployment, v: float = 0.4, timeout_s: float = 60.0) -> None:
+        assert dep.wait(until=lambda: self.speed() > v, timeout_s=timeout_s) == "condition", "vehicle never got going"
+
+
+@pytest.fixture
+def deployment(tmp_path):
+    logs.configure("warning")
+    desc = override(load_descriptor("default"), scenario="warehouse_aisle")
+    dep = Deployment(desc, recordings_dir=tmp_path)
+    try:
+        dep.start()
+        yield dep
+    finally:
+        dep.stop()
+
+
+@pytest.mark.timeout(240)
+def test_killed_local_planner_vehicle_stops_by_watchdog(deployment):
+    w = Watch(deployment.bus)
+    start_mission(deployment)
+    w.wait_moving(deployment)
+    deployment.kill("local_planner", signal.SIGKILL)
+    t_kill = time.monotonic()
+    assert deployment.wait(until=lambda: w.speed() < 0.01, timeout_s=5.0) == "condition", "vehicle kept moving"
+    # No trajectory after the kill: the stop came from the vehicle's own watchdog.
+    assert not [m for t, m in w.trajs if t > t_kill + 0.05]
+    assert deployment.crashed() == []
+
+
+@pytest.mark.timeout(240)
+def test_stopped_threat_service_planner_stops_vehicle(deployment):
+    w = Watch(deployment.bus)
+    start_mission(deployment)
+    w.wait_moving(deployment)
+    deployment.kill("threat", signal.SIGINT)
+    assert deployment.wait(until=lambda: w.speed() < 0.01, timeout_s=5.0) == "condition", "vehicle kept moving"
+    recent = [m for _, m in w.trajs[-5:]]
+    assert all(m.source == "stop" and m.reason == "stale_sdf" for m in recent), [m.reason for m in recent]
+    assert all(v == 0.0 for m in recent for v in m.v)
