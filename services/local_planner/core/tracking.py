@@ -36,8 +36,9 @@ def advance_pointer(pp: PreparedPath, pointer: int, x: float, y: float) -> int:
         d = math.hypot(px[i] - x, py[i] - y)
         if d < best_d:
             best, best_d = i, d
-        else:
+        elif d > best_d:
             break  # the distance has begun to increase after the first minimum
+        # equal (a duplicated waypoint): not an increase, scan on
     return best
 
 

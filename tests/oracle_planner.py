@@ -1,0 +1,139 @@
+"""A plain-Python, loop-by-loop reference of the planner's stages 5-6 (the test oracle).
+
+Written from the paper (IV-D, IV-E, VI-A, VI-B, VI-D, VII) and DESIGN.md
+"Interpretations of the paper", not from the kernels: lists and `math` only,
+one point and one footprint cell at a time, no shortcut. Readings shared with
+the core are the documented ones: points k = 1..N of a rollout are swept
+(point 0 is the current state), i_max is 0-based among the swept points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+FEASIBLE = 0
+COLLISION = 1
+
+
+@dataclass
+class Rollout:
+    x: list[float]  # k = 0..N, point 0 = the initial state
+    y: list[float]
+    psi: list[float]
+    delta: list[float]
+    sum_e: float  # IV-E: sum over k = 0..N of |p_k - r_k|
+
+
+def rollout(x0: float, y0: float, psi0: float, delta0: float, rate: float, v: list[float], n_steps: int,
+            dt: float, wheelbase: float, delta_max: float, ref_x: list[float], ref_y: list[float]) -> Rollout:
+    """IV-D in the paper's order: delta, omega (new delta), psi, x and y (new psi); v from the profile."""
+    xs, ys, psis, deltas = [x0], [y0], [psi0], [delta0]
+    x, y, psi, delta = x0, y0, psi0, delta0
+    sum_e = math.hypot(x - ref_x[0], y - ref_y[0])  # e_0
+    for k in range(n_steps):
+        delta = min(max(delta + rate * dt, -delta_max), delta_max)
+        omega = v[k] / wheelbase * math.tan(delta)
+        psi = psi + omega * dt
+        x = x + v[k] * math.cos(psi) * dt
+        y = y + v[k] * math.sin(psi) * dt
+        xs.append(x)
+        ys.append(y)
+        psis.append(psi)
+        deltas.append(delta)
+        sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])  # e_{k+1}, inline
+    return Rollout(xs, ys, psis, deltas, sum_e)
+
+
+def footprint_grid(rear_m: float, front_m: float, width_m: float, spacing_m: float) -> tuple[list, list]:
+    """Sample points of the body rectangle in the rear-axle frame, edges included, gaps <= spacing (VI-B)."""
+
+    def edge(lo: float, hi: float) -> list[float]:
+        gaps = max(1, math.ceil((hi - lo) / spacing_m - 1e-9))
+        return [lo + (hi - lo) * i / gaps for i in range(gaps + 1)]
+
+    xs, ys = [], []
+    for lx in edge(-rear_m, front_m):
+        for ly in edge(-width_m / 2.0, width_m / 2.0):
+            xs.append(lx)
+            ys.append(ly)
+    return xs, ys
+
+
+def cell_value(tile, x_w: float, y_w: float, cx: float, cy: float, res: float) -> float:
+    """VI-A pixel transform; off the tile and NaN count as 1.0 (unknown is not free)."""
+    rows, cols = len(tile), len(tile[0])
+    half_w = cols * res / 2.0  # B
+    half_h = rows * res / 2.0  # S
+    px = math.floor((x_w - cx + half_w) / res)
+    py = math.floor((half_h - (y_w - cy)) / res)
+    if px < 0 or py < 0 or px >= cols or py >= rows:
+        return 1.0
+    value = float(tile[py][px])
+    return 1.0 if math.isnan(value) else value
+
+
+def point_cost(tile, cx_tile: float, cy_tile: float, res: float, c_x: float, c_y: float, psi: float,
+               fp_x: list[float], fp_y: list[float]) -> float:
+    """c_k: the maximum over every footprint cell rotated to ENU at (c_x, c_y, psi) (VI-B)."""
+    c, s = math.cos(psi), math.sin(psi)
+    best = 0.0
+    for lx, ly in zip(fp_x, fp_y):
+        x_w = c_x + c * lx - s * ly
+        y_w = c_y + s * lx + c * ly
+        best = max(best, cell_value(tile, x_w, y_w, cx_tile, cy_tile, res))
+    return best
+
+
+@dataclass
+class Sweep:
+    costs: list[float]  # c_k for the swept points k = 1..N (index 0 is point 1)
+    c_max: float
+    i_max: int  # 0-based among the swept points; the first maximum
+    status: int
+    c_obs: float  # VI-D obstacle cost; 1.0 when infeasible (discarded anyway)
+
+
+def sweep(xs: list[float], ys: list[float], psis: list[float], tile, cx_tile: float, cy_tile: float, res: float,
+          fp_x: list[float], fp_y: list[float], peak_threshold: float) -> Sweep:
+    """Every point 1..N, every footprint cell; hard cut at 1.0, then the position-aware penalty."""
+    costs = [point_cost(tile, cx_tile, cy_tile, res, xs[k], ys[k], psis[k], fp_x, fp_y) for k in range(1, len(xs))]
+    n = len(costs)
+    c_max = max(costs)
+    i_max = costs.index(c_max)
+    if c_max >= 1.0:
+        return Sweep(costs, c_max, i_max, COLLISION, 1.0)
+    if c_max >= peak_threshold:
+        c_obs = c_max * (1.0 - i_max / n) if i_max > n / 2.0 else c_max
+    else:
+        total = 0.0
+        for c in costs:
+            total += c
+        c_obs = total / n
+    return Sweep(costs, c_max, i_max, FEASIBLE, c_obs)
+
+
+def wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def total_costs(rollouts: list[Rollout], sweeps: list[Sweep], goal_x: float, goal_y: float, goal_psi: float,
+                lookahead_m: float, d_eff: float, d_threshold: float, w_g: float, w_h: float, w_p: float,
+                w_obs: float) -> tuple[list[float], int]:
+    """VII: the four terms with sigmoid-adapted goal and heading weights; (totals, chosen or -1)."""
+    sigma = 1.0 / (1.0 + math.exp(min(2.0 * (d_eff / d_threshold - 1.0), 700.0)))
+    wg, wh = w_g * (1.0 + 2.0 * sigma), w_h * (1.0 + 2.0 * sigma)
+    totals = []
+    for r, sw in zip(rollouts, sweeps):
+        if sw.status != FEASIBLE:
+            totals.append(math.inf)
+            continue
+        d2 = (r.x[-1] - goal_x) ** 2 + (r.y[-1] - goal_y) ** 2
+        c_goal = 1.0 - math.exp(-d2 / (2.0 * lookahead_m**2))
+        c_head = 1.0 - math.exp(-wrap(r.psi[-1] - goal_psi) ** 2 / (2.0 * math.pi**2))
+        c_path = 1.0 - math.exp(-0.5 * (20.0 * r.sum_e / lookahead_m) ** 2)
+        c_obs = min(max(sw.c_obs, 0.0), 1.0)
+        totals.append(wg * c_goal + wh * c_head + w_p * c_path + w_obs * c_obs)
+    finite = [i for i, t in enumerate(totals) if t != math.inf]
+    chosen = min(finite, key=lambda i: (totals[i], i)) if finite else -1
+    return totals, chosen
