@@ -87,3 +87,14 @@ def test_unknown_vehicle_and_context():
         load_params("hovercraft")
     with pytest.raises(ConfigError, match="open_area_following"):
         load_params("warehouse_amr", "moon_landing")
+
+
+@pytest.mark.parametrize("vehicle", VEHICLES)
+@pytest.mark.parametrize("context", CONTEXTS)
+def test_the_stopping_point_is_inside_the_completion_zone(vehicle, context):
+    """The vehicle stops about stop_margin_m short of the goal (V-B); there, stopped, rule 1 must fire:
+    nearGoal(stop_margin) >= the completion threshold, else the mission never completes (VIII-A)."""
+    c = load_params(vehicle, context).context
+    d, full, zero = c.stop_margin_m, c.near_goal_full_m, c.near_goal_zero_m
+    near = 1.0 if d <= full else max(0.0, (zero - d) / (zero - full))  # the left shoulder, by hand
+    assert near >= c.completion_threshold, (d, full, zero)

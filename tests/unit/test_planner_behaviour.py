@@ -166,6 +166,22 @@ def test_before_the_end_the_goal_is_not_passed():
     assert not st.completed
 
 
+def test_u_turn_closed_loop_completes_at_the_end_with_a_monotone_pointer():
+    # warehouse_amr in the default (open-area) context: a 4 m leg, a 1 m radius turn, back 4 m.
+    planner = Planner(F.params("warehouse_amr"))
+    path = F.u_turn_path(4.0, 1.0, 0.125)
+    world = F.WorldMap([], -5.0, -5.0, 10.0, 5.0, 0.05)
+    pointers, last = [], None
+    for s, out, st in run_closed_loop(planner, path, world, F.state(), 600):
+        pointers.append(st.pointer)
+        last = (s, out, st)
+    s, out, st = last
+    assert st.completed and out.trajectory.reason == "completed"
+    assert pointers == sorted(pointers)
+    assert math.hypot(path.x[-1] - s.x, path.y[-1] - s.y) <= planner.params.context.near_goal_zero_m
+    assert s.y > 1.5  # on the return leg (y = 2), not the outbound one
+
+
 # -- reverse ------------------------------------------------------------------
 
 
