@@ -29,7 +29,8 @@ from services.recorder.readback import read_messages
 pytestmark = pytest.mark.integration
 VEHICLE = "amr1"
 
-EVERY_TOPIC = {t.for_vehicle(VEHICLE) for t in keys.TOPICS if t.kind == "pub"}
+# Every published topic; the e-brake key carries traffic only once the flag has been raised.
+EVERY_TOPIC = {t.for_vehicle(VEHICLE) for t in keys.TOPICS if t.kind == "pub" and t is not keys.EBRAKE}
 
 
 def run_demo(scenario: str, recordings: Path) -> tuple[int, Path]:
@@ -63,6 +64,7 @@ def test_scenario_completes_without_collision(scenario, tmp_path):
     missing = EVERY_TOPIC - set(by_key)
     assert not missing, f"topics never recorded: {sorted(missing)}"
     if scenario == "construction_pedestrian":
+        assert keys.EBRAKE.for_vehicle(VEHICLE) in by_key
         ebrakes = [m.message for m in by_key[keys.EBRAKE.for_vehicle(VEHICLE)]]
         assert any(isinstance(e, EmergencyBrake) and e.active for e in ebrakes), "the pedestrian never raised the e-brake"
         trajs = [m for m in by_key[keys.TRAJECTORY.for_vehicle(VEHICLE)] if m.message.source == "ebrake"]
@@ -127,6 +129,8 @@ def test_stopped_threat_service_planner_stops_vehicle(deployment):
     w.wait_moving(deployment)
     deployment.kill("threat", signal.SIGINT)
     assert deployment.wait(until=lambda: w.speed() < 0.01, timeout_s=5.0) == "condition", "vehicle kept moving"
+    n_seen = len(w.trajs)
+    deployment.wait(until=lambda: len(w.trajs) >= n_seen + 5, timeout_s=2.0)
     recent = [m for _, m in w.trajs[-5:]]
     assert all(m.source == "stop" and m.reason == "stale_sdf" for m in recent), [m.reason for m in recent]
     assert all(v == 0.0 for m in recent for v in m.v)
