@@ -9,6 +9,8 @@ the code under test to place an obstacle.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import math
 
 import numpy as np
@@ -219,3 +221,40 @@ def inputs(st: VehicleStateIn | None, path: PathIn | None, tile: TileIn | None =
            threat: ThreatIn | None = None, emergency: bool = False, active: bool = True) -> PlannerInputs:
     return PlannerInputs(state=st, path=path, tile=tile, threat=threat or ThreatIn(), active=active,
                          emergency=emergency)
+
+
+# --- scenarios -----------------------------------------------------------------
+
+CONTRACT_SCENARIO_TOML = """\
+name = "contract_yard"
+vehicle = "golf_cart"
+sdf_resolution_m = 0.2
+sdf_size_cells = 100
+inflation_m = 0.5
+
+[world]
+bounds = [-20.0, -20.0, 40.0, 20.0]
+
+[[world.polygons]]
+points = [[10.0, 3.0], [12.0, 3.0], [12.0, 5.0], [10.0, 5.0]]
+
+[[world.circles]]
+x = 20.0
+y = -4.0
+radius_m = 1.0
+
+[start]
+x = 0.0
+y = 0.0
+psi = 0.0
+
+[mission]
+waypoints = [[15.0, 0.0], [15.0, 10.0]]
+"""
+
+
+def write_contract_scenario(directory: Path) -> Path:
+    """A small golf-cart yard for service contract tests."""
+    path = directory / "contract_yard.toml"
+    path.write_text(CONTRACT_SCENARIO_TOML)
+    return path

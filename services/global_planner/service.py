@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import threading
-import time
 from pathlib import Path
 
 import msgspec
@@ -19,6 +18,7 @@ from common import keys, logs
 from common.bus import Bus
 from common.clock import Stamper
 from common.config import ConfigError, load_toml
+from common.periodic import PeriodicLoop
 from common.scenario import load_scenario
 from common.schemas import GlobalPath, PlanReply, PlanRequest
 from common.vehicle import VehicleProfile, load_vehicle
@@ -67,28 +67,24 @@ class GlobalPlannerService:
     def __init__(self, bus: Bus, planners: dict[str, VehiclePlanner], republish_hz: float) -> None:
         self.bus = bus
         self.planners = planners
-        self.period_s = 1.0 / republish_hz
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="global-planner-republish", daemon=True)
+        period_s = 1.0 / republish_hz
+        self._loop = PeriodicLoop("global-planner-republish", period_s, self._tick, logs.get(NAME),
+                                  first_delay_s=period_s)
 
     def start(self) -> None:
         for vid, vp in self.planners.items():
             self.bus.queryable(keys.PLAN.for_vehicle(vid), PlanRequest, vp.on_plan)
-        self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5.0)
+        self._loop.stop()
 
-    def _loop(self) -> None:
-        next_t = time.monotonic() + self.period_s
-        while not self._stop.wait(max(next_t - time.monotonic(), 0.0)):
-            for vp in self.planners.values():
-                try:
-                    vp.republish()
-                except Exception:
-                    vp.log.exception("republish_failed")
-            next_t = max(next_t + self.period_s, time.monotonic())
+    def _tick(self, _i: int) -> None:
+        for vp in self.planners.values():
+            try:
+                vp.republish()
+            except Exception:
+                vp.log.exception("republish_failed")
 
 
 def build(bus: Bus, args: argparse.Namespace) -> GlobalPlannerService:

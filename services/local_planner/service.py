@@ -24,6 +24,7 @@ from common import keys, logs
 from common.bus import Bus
 from common.clock import Stamper, now_ns
 from common.config import ConfigError
+from common.periodic import PeriodicLoop
 from common.scenario import load_scenario
 from common.schemas import (
     CandidateCosts,
@@ -55,7 +56,6 @@ from services.local_planner.core.planner import PlanOutput, TrajectoryOut
 STATE_MAX_AGE_S = 0.2
 SDF_MAX_AGE_S = 0.3
 THREAT_MAX_AGE_S = 0.5
-EBRAKE_HEARTBEAT_MAX_AGE_S = 1.0  # a set flag whose heartbeat stopped stays set (never assume clear)
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,7 @@ class VehicleChannel:
         self.stamp_status = Stamper(vehicle)
         self.pub_traj = bus.publisher(keys.TRAJECTORY.for_vehicle(vehicle), express=True)
         self.pub_status = bus.publisher(keys.PLANNER_STATUS.for_vehicle(vehicle))
+        self._last_reason: str | None = None  # for one log line per change
         self._traj_lock = threading.Lock()  # serializes the two trajectory publishers, never held while planning
         self.planner_for(context)
         sub = lambda topic, typ, name, conv: bus.subscribe(  # noqa: E731
@@ -215,7 +216,7 @@ class VehicleChannel:
         with self._traj_lock:
             self.pub_traj.put(trajectory_msg(self.stamp_traj, out.trajectory, cycle_ns, refs))
         self.pub_status.put(status_msg(self.stamp_status, out, cycle_ns, active, refs, self.state_planner.route_id))
-        if out.trajectory.reason != getattr(self, "_last_reason", None):
+        if out.trajectory.reason != self._last_reason:
             self.log.info("planner_reason", reason=out.trajectory.reason or "optimizing", source=out.trajectory.source)
             self._last_reason = out.trajectory.reason
         self.log.debug("cycle", source=out.trajectory.source, chosen=out.diagnostics.chosen,
@@ -223,34 +224,23 @@ class VehicleChannel:
 
 
 class LocalPlannerService:
-    def __init__(self, bus: Bus, channels: list[VehicleChannel], rate_hz: float, log) -> None:
+    def __init__(self, channels: list[VehicleChannel], rate_hz: float, log) -> None:
         self.channels = channels
-        self.period = 1.0 / rate_hz
         self.log = log
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="planning-loop", daemon=True)
+        self._loop = PeriodicLoop("planning-loop", 1.0 / rate_hz, self._tick, log)
 
     def start(self) -> None:
-        self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5.0)
+        self._loop.stop()
 
-    def _loop(self) -> None:
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            for ch in self.channels:
-                try:
-                    ch.cycle()
-                except Exception:
-                    self.log.exception("cycle_failed", vehicle=ch.vehicle)
-            next_t += self.period
-            delay = next_t - time.monotonic()
-            if delay < 0:  # overran: skip the missed slots rather than burst
-                next_t = time.monotonic()
-                delay = 0.0
-            self._stop.wait(delay)
+    def _tick(self, _i: int) -> None:
+        for ch in self.channels:  # one vehicle's failure must not starve the others
+            try:
+                ch.cycle()
+            except Exception:
+                self.log.exception("cycle_failed", vehicle=ch.vehicle)
 
 
 def add_args(p) -> None:
@@ -276,4 +266,4 @@ def build(bus: Bus, args) -> LocalPlannerService:
         raise ConfigError(f"--rate-hz={args.rate_hz} must be in [0.5, 100]")
     overrides = {} if args.candidates is None else {"n_candidates": args.candidates}
     channels = [VehicleChannel(bus, v, profile, context, overrides, logs.get("local_planner", v)) for v in args.vehicle]
-    return LocalPlannerService(bus, channels, args.rate_hz, logs.get("local_planner"))
+    return LocalPlannerService(channels, args.rate_hz, logs.get("local_planner"))

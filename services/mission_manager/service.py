@@ -20,6 +20,7 @@ from common import keys, logs
 from common.bus import Bus
 from common.clock import Stamper
 from common.config import ConfigError, load_toml
+from common.periodic import PeriodicLoop
 from common.scenario import load_scenario
 from common.schemas import (
     EmergencyBrake,
@@ -211,35 +212,23 @@ class MissionManager:
 
     def __init__(self, missions: list[VehicleMission]) -> None:
         self.missions = missions
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name=f"{NAME}-tick", daemon=True)
+        self._loop = PeriodicLoop(f"{NAME}-tick", 1.0 / TICK_HZ, self._tick, logs.get(NAME))
 
     def start(self) -> None:
         for m in self.missions:
             m.start()
-        self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join()
+        self._loop.stop()
         for m in self.missions:
             m.stop()
 
-    def _loop(self) -> None:
-        period_s = 1.0 / TICK_HZ
-        next_s = time.monotonic()
-        ticks = 0
-        while not self._stop.is_set():
-            for m in self.missions:
-                m.tick()
-                if ticks % HEARTBEAT_EVERY_TICKS == 0:
-                    m.publish_heartbeat()
-            ticks += 1
-            next_s += period_s
-            delay_s = next_s - time.monotonic()
-            if delay_s < 0.0:  # fell behind: restart the schedule rather than burst
-                next_s, delay_s = time.monotonic(), 0.0
-            self._stop.wait(delay_s)
+    def _tick(self, i: int) -> None:
+        for m in self.missions:
+            m.tick()
+            if i % HEARTBEAT_EVERY_TICKS == 0:
+                m.publish_heartbeat()
 
 
 def scenario_mission(scenario_ref) -> MissionRequest:

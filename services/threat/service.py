@@ -24,6 +24,7 @@ from common import keys, logs
 from common.bus import Bus
 from common.clock import Stamper, now_ns
 from common.config import ConfigError, load_toml
+from common.periodic import PeriodicLoop
 from common.scenario import load_scenario
 from common.schemas import EmergencyBrake, Obstacle, PerceivedObstacles, SdfTile, ThreatAssessment, VehicleState
 from common.vehicle import load_vehicle
@@ -135,34 +136,24 @@ class ThreatService:
     def __init__(self, bus: Bus, vehicles: dict[str, VehicleThreat], rate_hz: float) -> None:
         self.bus = bus
         self.vehicles = vehicles
-        self.period_s = 1.0 / rate_hz
         self.log = logs.get(NAME)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._loop, name="threat-loop", daemon=True)
+        self._loop = PeriodicLoop("threat-loop", 1.0 / rate_hz, self._tick, self.log)
 
     def start(self) -> None:
         for vid, vt in self.vehicles.items():
             self.bus.subscribe(keys.STATE.for_vehicle(vid), VehicleState, vt.on_state)
             self.bus.subscribe(keys.OBSTACLES.for_vehicle(vid), PerceivedObstacles, vt.on_obstacles)
-        self._thread.start()
+        self._loop.start()
 
     def stop(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=5.0)
+        self._loop.stop()
 
-    def _loop(self) -> None:
-        next_t = time.monotonic()
-        while not self._stop.is_set():
-            for vt in self.vehicles.values():
-                try:
-                    vt.cycle()
-                except Exception:  # one bad cycle must not end the loop
-                    vt.log.exception("cycle_failed")
-            next_t += self.period_s
-            now = time.monotonic()
-            if next_t < now - self.period_s:  # fell behind by more than a cycle: resync, do not burst
-                next_t = now
-            self._stop.wait(max(next_t - now, 0.0))
+    def _tick(self, _i: int) -> None:
+        for vt in self.vehicles.values():
+            try:
+                vt.cycle()
+            except Exception:  # one bad cycle must not end the loop or starve another vehicle
+                vt.log.exception("cycle_failed")
 
 
 def build(bus: Bus, args: argparse.Namespace) -> ThreatService:

@@ -16,7 +16,8 @@ import pytest
 
 from common import keys
 from common.schemas import GlobalPath, PlanReply, PlanRequest, Pose2D
-from tests.threat_planner_helpers import (
+from tests.factories import write_contract_scenario
+from tests.service_process import (
     REPO,
     Inbox,
     free_port,
@@ -24,7 +25,6 @@ from tests.threat_planner_helpers import (
     start_service,
     stop_service,
     wait_alive,
-    write_scenario,
 )
 
 pytestmark = pytest.mark.timeout(120)
@@ -44,7 +44,7 @@ def system(tmp_path_factory):
     paths = Inbox()
     bus.subscribe(keys.PATH.for_vehicle(V), GlobalPath, paths.add)
     log_path = tmp / "stderr.jsonl"
-    proc = start_service("services.global_planner", V, port, log_path, "--scenario", str(write_scenario(tmp)))
+    proc = start_service("services.global_planner", V, port, log_path, "--scenario", str(write_contract_scenario(tmp)))
     try:
         wait_alive(bus, proc, log_path, V, "global_planner")
         yield bus, proc, log_path, paths

@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
-import subprocess
-import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from common import keys, logs
-from common.bus import Bus, BusConfig
+from common.bus import Bus
 from common.clock import Stamper
 from common.schemas import (
     EmergencyBrake,
@@ -27,16 +21,10 @@ from common.schemas import (
     VehicleState,
     decode,
 )
+from tests.service_process import free_port, listening_bus, start_service, stop_service, wait_alive
 
-ROOT = Path(__file__).resolve().parents[2]
 V = "lp1"
 pytestmark = pytest.mark.integration
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Feeder:
@@ -88,35 +76,27 @@ class Feeder:
 def planner_process(tmp_path_factory):
     port = free_port()
     log_path = tmp_path_factory.mktemp("lp") / "local_planner.log"
-    log_file = open(log_path, "w")
     logs.configure("warning")
-    bus = Bus(BusConfig(mode="peer", listen=[f"tcp/127.0.0.1:{port}"]), logs.get("test"))
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "services.local_planner", "--vehicle", V, "--connect", f"tcp/127.0.0.1:{port}",
-         "--vehicle-profile", "warehouse_amr", "--context", "precision_arrival", "--log-level", "warning"],
-        cwd=ROOT, env=env, stderr=log_file,
-    )
+    bus = listening_bus(port)
+    proc = start_service("services.local_planner", V, port, log_path, "--vehicle-profile", "warehouse_amr",
+                         "--context", "precision_arrival", "--log-level", "warning")
     trajs: list[tuple[float, Trajectory]] = []
     statuses: list[PlannerStatus] = []
     bus.subscribe(keys.TRAJECTORY.for_vehicle(V), Trajectory, lambda m: trajs.append((time.perf_counter(), m)))
     bus.subscribe(keys.PLANNER_STATUS.for_vehicle(V), PlannerStatus, statuses.append)
-    deadline = time.time() + 60
-    while not bus.alive_now(keys.alive(V, "local_planner"), 0.5):
-        assert proc.poll() is None, log_path.read_text()
-        assert time.time() < deadline, "local planner never declared liveliness"
-    feeder = Feeder(bus)
-    feeder.thread.start()
-    yield proc, bus, feeder, trajs, statuses
-    feeder.stop()
-    proc.send_signal(signal.SIGINT)
+    feeder = None
     try:
-        proc.wait(10)
+        wait_alive(bus, proc, log_path, V, "local_planner", timeout_s=60.0)
+        feeder = Feeder(bus)
+        feeder.thread.start()
+        yield proc, bus, feeder, trajs, statuses
     finally:
-        if proc.poll() is None:
-            proc.kill()
-        log_file.close()
-        bus.close()
+        if feeder is not None:
+            feeder.stop()
+        try:
+            stop_service(proc, log_path)
+        finally:
+            bus.close()
 
 
 def wait_for(pred, timeout=5.0):

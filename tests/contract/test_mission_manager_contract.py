@@ -9,11 +9,7 @@ localization (localization/state).
 
 from __future__ import annotations
 
-import os
-import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -23,6 +19,8 @@ import pytest
 
 from common import keys, logs
 from common.bus import Bus, BusConfig
+from tests import service_process
+from tests.service_process import Inbox, free_port, stop_service
 from common.clock import Stamper
 from common.schemas import (
     Completion,
@@ -41,46 +39,9 @@ from common.schemas import (
 
 pytestmark = pytest.mark.timeout(120)
 
-REPO = Path(__file__).resolve().parents[2]
 V = "v1"
 WAIT_S = 10.0
 START = MissionRequest(action="start", mission_id="c1", waypoints=[Pose2D(x=2.0, y=0.0)])
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-class Inbox:
-    """Messages received on one key, with a wait for the first one matching a predicate."""
-
-    def __init__(self) -> None:
-        self.items: list = []
-        self._cv = threading.Condition()
-
-    def add(self, msg) -> None:
-        with self._cv:
-            self.items.append(msg)
-            self._cv.notify_all()
-
-    def mark(self) -> int:
-        with self._cv:
-            return len(self.items)
-
-    def wait_for(self, predicate, since: int = 0, timeout_s: float = WAIT_S):
-        deadline = time.monotonic() + timeout_s
-        with self._cv:
-            while True:
-                for msg in self.items[since:]:
-                    if predicate(msg):
-                        return msg
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    seen = [getattr(m, "state", m) for m in self.items[since:]][-10:]
-                    raise AssertionError(f"no matching message within {timeout_s} s; last seen: {seen}")
-                self._cv.wait(left)
 
 
 class FakePeers:
@@ -153,32 +114,11 @@ class FakePeers:
 
 
 def start_service(port: int, log_path: Path, *extra: str) -> subprocess.Popen:
-    with open(log_path, "wb") as log_file:
-        return subprocess.Popen(
-            [sys.executable, "-m", "services.mission_manager", "--vehicle", V, "--connect", f"tcp/127.0.0.1:{port}", *extra],
-            cwd=REPO,
-            stdout=subprocess.DEVNULL,
-            stderr=log_file,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
+    return service_process.start_service("services.mission_manager", V, port, log_path, *extra)
 
 
 def wait_alive(peers: FakePeers, proc: subprocess.Popen, log_path: Path, vehicle: str = V) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not peers.bus.alive_now(keys.alive(vehicle, "mission_manager"), timeout_s=0.5):
-        assert proc.poll() is None, f"mission_manager exited: {log_path.read_text()}"
-        assert time.monotonic() < deadline, "mission_manager never declared its liveliness token"
-
-
-def stop_service(proc: subprocess.Popen, log_path: Path) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=15.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, log_path.read_text()
+    service_process.wait_alive(peers.bus, proc, log_path, vehicle, "mission_manager", WAIT_S)
 
 
 @pytest.fixture(scope="module")

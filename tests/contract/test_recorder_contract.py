@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -11,20 +10,15 @@ from pathlib import Path
 
 import pytest
 
-from common import keys, logs
-from common.bus import Bus, BusConfig
+from common import keys
+from common.bus import Bus
 from common.clock import Stamper
 from common.schemas import EmergencyBrake, MissionState, VehicleState
 from services.recorder.readback import read_messages, summary
+from tests.service_process import free_port, listening_bus
 
 REPO = Path(__file__).resolve().parents[2]
 N = 40
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _wait_alive(bus: Bus, key: str, proc: subprocess.Popen, timeout_s: float) -> None:
@@ -39,8 +33,8 @@ def _wait_alive(bus: Bus, key: str, proc: subprocess.Popen, timeout_s: float) ->
 
 @pytest.mark.timeout(90)
 def test_recorder_process_records_every_message_per_key(tmp_path):
-    port = _free_port()
-    bus = Bus(BusConfig(listen=[f"tcp/127.0.0.1:{port}"]), logs.get("test_recorder_contract"))
+    port = free_port()
+    bus = listening_bus(port)
     out = tmp_path / "run.mcap"
     stderr = (tmp_path / "recorder.log").open("wb")
     proc = subprocess.Popen(

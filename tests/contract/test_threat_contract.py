@@ -17,14 +17,14 @@ import pytest
 from common import keys
 from common.clock import Stamper
 from common.schemas import EmergencyBrake, Obstacle, PerceivedObstacles, SdfTile, ThreatAssessment, VehicleState
-from tests.threat_planner_helpers import (
+from tests.factories import write_contract_scenario
+from tests.service_process import (
     Inbox,
     free_port,
     listening_bus,
     start_service,
     stop_service,
     wait_alive,
-    write_scenario,
 )
 
 pytestmark = pytest.mark.timeout(120)
@@ -71,7 +71,7 @@ def system(tmp_path_factory):
     bus.subscribe(keys.THREAT.for_vehicle(V), ThreatAssessment, inbox["threat"].add)
     bus.subscribe(keys.EBRAKE.for_vehicle(V), EmergencyBrake, inbox["ebrake"].add)
     log_path = tmp / "stderr.jsonl"
-    proc = start_service("services.threat", V, port, log_path, "--scenario", str(write_scenario(tmp)))
+    proc = start_service("services.threat", V, port, log_path, "--scenario", str(write_contract_scenario(tmp)))
     loc = Localization(bus)
     perception = bus.publisher(keys.OBSTACLES.for_vehicle(V))
     try:

@@ -8,7 +8,6 @@ standstill first, then a driven stretch, then the watchdog stop.
 from __future__ import annotations
 
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -18,19 +17,13 @@ from pathlib import Path
 import msgspec
 import pytest
 
-from common import keys, logs, schemas
-from common.bus import Bus, BusConfig
+from common import keys, schemas
+from tests.service_process import free_port, listening_bus
 from common.schemas import GroundTruth, Header, PerceivedObstacles, Trajectory, VehicleState
 
 ROOT = Path(__file__).resolve().parents[2]
 VEHICLE = "amr1"
 pytestmark = pytest.mark.timeout(90)
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Inbox:
@@ -66,7 +59,7 @@ def wait_for(cond, timeout_s: float, what: str):
 @pytest.fixture(scope="module")
 def sim(tmp_path_factory):
     port = free_port()
-    bus = Bus(BusConfig(listen=[f"tcp/127.0.0.1:{port}"]), logs.get("contract_test"))
+    bus = listening_bus(port)
     inbox = {"state": Inbox(), "truth": Inbox(), "obstacles": Inbox()}
     bus.subscribe(keys.STATE.for_vehicle(VEHICLE), VehicleState, inbox["state"])
     bus.subscribe(keys.GROUND_TRUTH.for_vehicle(VEHICLE), GroundTruth, inbox["truth"])

@@ -293,6 +293,13 @@ def test_no_sdf():
     assert np.all(out.trajectory.v == 0.0)
 
 
+def test_emergency_flag_is_the_reason_when_another_input_is_missing_too():
+    planner = Planner(F.params("warehouse_amr"))
+    out, _ = planner.step(PlannerState(), F.inputs(F.state(), F.straight_path(), None, emergency=True))
+    assert (out.trajectory.source, out.trajectory.reason) == ("ebrake", "emergency_brake")
+    assert np.all(out.trajectory.v == 0.0)
+
+
 @pytest.mark.parametrize("n", [0, 1])
 def test_empty_or_one_point_path_is_invalid_path(n):
     planner = Planner(F.params("warehouse_amr"))

@@ -168,7 +168,7 @@ class Planner:
         self.params = params
         self.keep_rollouts = keep_rollouts
         self._footprints: dict[float, Footprint] = {}
-        self._prepared: tuple[PathIn, PreparedPath] | None = None
+        self._prepared: tuple[PathIn, PreparedPath, np.ndarray] | None = None
         self._ws = _Workspace()
         if warm:
             kernels.warm_up()  # no compilation ever happens inside a cycle
@@ -180,10 +180,17 @@ class Planner:
             fp = self._footprints[resolution_m] = vehicle_footprint(self.params.vehicle, resolution_m)
         return fp
 
-    def prepared(self, path: PathIn) -> PreparedPath:
+    def prepared(self, path: PathIn) -> tuple[PreparedPath, np.ndarray]:
+        """The prepared path and its curvature speed limits (V-A), derived once per path:
+        both depend only on the path and the parameters, so recomputing them each cycle
+        (the paper's "in place every cycle") would give the same numbers."""
         if self._prepared is None or self._prepared[0] is not path:
-            self._prepared = (path, prepare_path(path))
-        return self._prepared[1]
+            p, ctx = self.params, self.params.context
+            pp = prepare_path(path)
+            limits = curvature_speed_limits(path.v_max, path.kappa, path.direction, p.v_cap_forward, p.v_cap_reverse,
+                                            ctx.v_min_mps, ctx.curvature_alpha)
+            self._prepared = (path, pp, limits)
+        return self._prepared[1], self._prepared[2]
 
     def _stop(self, state: VehicleStateIn | None, st: PlannerState, reason: str, source: str = "stop",
               diag: Diagnostics | None = None) -> tuple[PlanOutput, PlannerState]:
@@ -200,24 +207,32 @@ class Planner:
         st = replace(st, cycles=st.cycles + 1)
         if not inp.active:
             return self._stop(s, st, REASON_INACTIVE)
+        # Inputs the optimizer cannot run without. With the emergency flag up the
+        # e-brake is the reason reported (the mission manager reacts to it); the
+        # trajectory is zero velocity either way.
+        def hold(reason: str) -> tuple[PlanOutput, PlannerState]:
+            if inp.emergency:
+                return self._stop(s, st, REASON_EMERGENCY, "ebrake")
+            return self._stop(s, st, reason)
+
         if s is None:
-            return self._stop(s, st, REASON_NO_STATE, "ebrake" if inp.emergency else "stop")
+            return hold(REASON_NO_STATE)
         if not all(math.isfinite(a) for a in (s.x, s.y, s.psi, s.v, s.delta)):
-            return self._stop(s, st, REASON_INVALID_STATE)
+            return hold(REASON_INVALID_STATE)
         if inp.path is None:
-            return self._stop(s, st, REASON_NO_PATH)
+            return hold(REASON_NO_PATH)
         try:
-            pp = self.prepared(inp.path)
+            pp, limits = self.prepared(inp.path)
         except PathError:
-            return self._stop(s, st, REASON_INVALID_PATH)
+            return hold(REASON_INVALID_PATH)
         if inp.unavailable:
-            return self._stop(s, st, inp.unavailable)
+            return hold(inp.unavailable)
         tile = inp.tile
         if tile is None:
-            return self._stop(s, st, REASON_NO_SDF)
+            return hold(REASON_NO_SDF)
         if (tile.data.ndim != 2 or tile.data.dtype != np.float32 or not tile.resolution_m > 0.0
                 or not math.isfinite(tile.center_x) or not math.isfinite(tile.center_y)):
-            return self._stop(s, st, REASON_INVALID_SDF)
+            return hold(REASON_INVALID_SDF)
 
         t0 = clock()
         # New route: fresh state; new revision of the route: re-find the pointer, keep progress.
@@ -243,9 +258,6 @@ class Planner:
         t1 = clock()
 
         # Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
-        path = inp.path
-        limits = curvature_speed_limits(path.v_max, path.kappa, path.direction, p.v_cap_forward, p.v_cap_reverse,
-                                        ctx.v_min_mps, ctx.curvature_alpha)
         L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
         goal = lookahead_goal(pp, limits, ptr, s.x, s.y, travel, L, ctx.forward_half_angle_rad)
         t2 = clock()

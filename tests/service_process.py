@@ -1,11 +1,10 @@
-"""Builders for the threat and global-planner contract tests: a tiny scenario, a test
-session on a free loopback port, the real service process, an inbox to wait on."""
+"""Harness for contract tests: a test session on a free loopback port, the real
+service process started with subprocess (never fork), an inbox to wait on."""
 
 from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -14,48 +13,13 @@ from pathlib import Path
 
 from common import keys, logs
 from common.bus import Bus, BusConfig
+from deploy.launcher import free_port as launcher_free_port
 
 REPO = Path(__file__).resolve().parents[1]
 WAIT_S = 15.0
 
-SCENARIO_TOML = """\
-name = "contract_yard"
-vehicle = "golf_cart"
-sdf_resolution_m = 0.2
-sdf_size_cells = 100
-inflation_m = 0.5
-
-[world]
-bounds = [-20.0, -20.0, 40.0, 20.0]
-
-[[world.polygons]]
-points = [[10.0, 3.0], [12.0, 3.0], [12.0, 5.0], [10.0, 5.0]]
-
-[[world.circles]]
-x = 20.0
-y = -4.0
-radius_m = 1.0
-
-[start]
-x = 0.0
-y = 0.0
-psi = 0.0
-
-[mission]
-waypoints = [[15.0, 0.0], [15.0, 10.0]]
-"""
-
-
-def write_scenario(directory: Path) -> Path:
-    path = directory / "contract_yard.toml"
-    path.write_text(SCENARIO_TOML)
-    return path
-
-
 def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return launcher_free_port("127.0.0.1")
 
 
 def listening_bus(port: int) -> Bus:
@@ -103,8 +67,9 @@ def start_service(module: str, vehicle: str, port: int, log_path: Path, *extra: 
         )
 
 
-def wait_alive(bus: Bus, proc: subprocess.Popen, log_path: Path, vehicle: str, service: str) -> None:
-    deadline = time.monotonic() + WAIT_S
+def wait_alive(bus: Bus, proc: subprocess.Popen, log_path: Path, vehicle: str, service: str,
+               timeout_s: float = WAIT_S) -> None:
+    deadline = time.monotonic() + timeout_s
     while not bus.alive_now(keys.alive(vehicle, service), timeout_s=0.5):
         assert proc.poll() is None, f"{service} exited: {log_path.read_text()}"
         assert time.monotonic() < deadline, f"{service} never declared its liveliness token"
