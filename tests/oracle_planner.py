@@ -131,7 +131,8 @@ def total_costs(rollouts: list[Rollout], sweeps: list[Sweep], goal_x: float, goa
         d2 = (r.x[-1] - goal_x) ** 2 + (r.y[-1] - goal_y) ** 2
         c_goal = 1.0 - math.exp(-d2 / (2.0 * lookahead_m**2))
         c_head = 1.0 - math.exp(-wrap(r.psi[-1] - goal_psi) ** 2 / (2.0 * math.pi**2))
-        c_path = 1.0 - math.exp(-0.5 * (20.0 * r.sum_e / lookahead_m) ** 2)
+        e_mean = r.sum_e / len(r.x)  # mean over the points 0..N (the prose of VII-A)
+        c_path = 1.0 - math.exp(-0.5 * (20.0 * e_mean / lookahead_m) ** 2)
         c_obs = min(max(sw.c_obs, 0.0), 1.0)
         totals.append(wg * c_goal + wh * c_head + w_p * c_path + w_obs * c_obs)
     finite = [i for i, t in enumerate(totals) if t != math.inf]

@@ -93,11 +93,12 @@ def test_heading_cost_with_wrap():
 
 
 def test_path_cost():
-    # 1 - exp(-1/2 (20 Sigma_e / L)^2): Sigma_e = L / 20 = 0.5 (L = 10) -> 1 - exp(-0.5).
-    assert path_cost(0.5, 10.0) == pytest.approx(1 - math.exp(-0.5))
-    # Sigma_e = 1.0 -> z = 2 -> 1 - exp(-2) = 0.8646647.
-    assert path_cost(1.0, 10.0) == pytest.approx(0.8646647, rel=1e-6)
-    assert path_cost(0.0, 10.0) == 0.0
+    # 1 - exp(-1/2 (20 e_mean / L)^2), e_mean = Sigma_e / n.
+    # Sigma_e = 50 m over 100 points: e_mean = 0.5 = 5% of L = 10 -> z = 1 -> 1 - exp(-0.5).
+    assert path_cost(50.0, 100, 10.0) == pytest.approx(1 - math.exp(-0.5))
+    # Sigma_e = 100 m over 100 points: e_mean = 1.0 -> z = 2 -> 1 - exp(-2) = 0.8646647.
+    assert path_cost(100.0, 100, 10.0) == pytest.approx(0.8646647, rel=1e-6)
+    assert path_cost(0.0, 100, 10.0) == 0.0
 
 
 def test_sigmoid():
@@ -113,7 +114,7 @@ def test_sigmoid():
 def test_adapted_weights_double_at_rho_one():
     # sigma(1) = 0.5 -> w* = w (1 + 2 * 0.5) = 2 w.
     one = np.array([0.0])
-    c = evaluate_costs(one, one, one, one, one, np.array([True]), 0.0, 0.0, 0.0, 1.0, 3.0, 3.0, 1.0, 0.5, 2.0, 1.5)
+    c = evaluate_costs(one, one, one, one, 1, one, np.array([True]), 0.0, 0.0, 0.0, 1.0, 3.0, 3.0, 1.0, 0.5, 2.0, 1.5)
     assert (c.sigma, c.w_goal, c.w_heading) == (0.5, 2.0, 1.0)
 
 
@@ -126,11 +127,12 @@ def test_total_cost_and_choice():
     sum_e = np.array([0.1, 0.0, 0.0])
     c_obs = np.array([0.2, 0.0, 1.0])
     feasible = np.array([True, True, False])
-    c = evaluate_costs(end_x, end_y, end_psi, sum_e, c_obs, feasible, 2.0, 0.0, 0.0, 2.0, 6.0, 3.0,
+    c = evaluate_costs(end_x, end_y, end_psi, sum_e, 1, c_obs, feasible, 2.0, 0.0, 0.0, 2.0, 6.0, 3.0,
                        1.0, 0.5, 2.0, 1.5)
     s = 1 / (1 + math.exp(2))
     wg, wh = 1.0 * (1 + 2 * s), 0.5 * (1 + 2 * s)
-    # Candidate 0: at the goal (C_goal 0, C_heading 0), C_path = 1 - exp(-0.5 (20 * 0.1 / 2)^2) = 1 - e^-0.5.
+    # Candidate 0 (one point, so e_mean = Sigma_e): at the goal (C_goal 0, C_heading 0),
+    # C_path = 1 - exp(-0.5 (20 * 0.1 / 2)^2) = 1 - e^-0.5.
     t0 = 2.0 * (1 - math.exp(-0.5)) + 1.5 * 0.2
     # Candidate 1: d^2 = 2 -> C_goal = 1 - exp(-2 / 8); heading pi/2 -> 1 - exp(-1/8); C_path 0, C_obs 0.
     t1 = wg * (1 - math.exp(-0.25)) + wh * (1 - math.exp(-0.125))
@@ -142,13 +144,13 @@ def test_total_cost_and_choice():
 
 def test_no_feasible_candidate_chooses_none():
     z = np.zeros(2)
-    c = evaluate_costs(z, z, z, z, z, np.array([False, False]), 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1, 1, 1, 1)
+    c = evaluate_costs(z, z, z, z, 1, z, np.array([False, False]), 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1, 1, 1, 1)
     assert c.chosen == -1
     assert np.all(np.isinf(c.total))
 
 
 def test_obstacle_cost_is_clamped_to_unit_range():
     z = np.zeros(2)
-    c = evaluate_costs(z, z, z, z, np.array([-0.5, 1.5]), np.array([True, True]), 0.0, 0.0, 0.0, 1.0, 100.0,
+    c = evaluate_costs(z, z, z, z, 1, np.array([-0.5, 1.5]), np.array([True, True]), 0.0, 0.0, 0.0, 1.0, 100.0,
                        1.0, 0.0, 0.0, 0.0, 1.0)
     assert c.obs.tolist() == [0.0, 1.0]

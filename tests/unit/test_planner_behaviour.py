@@ -87,11 +87,18 @@ def test_obstacle_in_an_aisle_is_avoided_with_a_clear_footprint():
         # And the body itself, on the world map, never touches the obstacle or the walls.
         assert oracle.point_cost(world_cells, g.center_x, g.center_y, g.resolution_m, s.x, s.y, s.psi,
                                  *fp) < 1.0
-        if AISLE_OBSTACLE[0] - p.vehicle.front_m <= s.x <= AISLE_OBSTACLE[2] + p.vehicle.rear_overhang_m:
-            passing.append(s.y)
+        # The body's right edge, rear to front corner, with the heading: the part of it
+        # beside the pallet (x within the pallet's span).
+        along = np.linspace(-p.vehicle.rear_overhang_m, p.vehicle.front_m, 50)
+        half = p.vehicle.width_m / 2
+        ex = s.x + np.cos(s.psi) * along + np.sin(s.psi) * half
+        ey = s.y + np.sin(s.psi) * along - np.cos(s.psi) * half
+        beside = (ex >= AISLE_OBSTACLE[0]) & (ex <= AISLE_OBSTACLE[2])
+        if beside.any():
+            passing.append(float(ey[beside].min()))
     assert s.x > 3.6  # got past
-    # Beside the pallet the body's right edge (y - 0.3) stays left of its top (y = -0.2).
-    assert passing and min(passing) - 0.3 > AISLE_OBSTACLE[3]
+    # Beside the pallet the body's right edge stays left of its top (y = -0.2).
+    assert passing and min(passing) > AISLE_OBSTACLE[3]
 
 
 def test_obstacle_ahead_rules_out_the_straight_candidate_and_the_choice_is_clear():

@@ -29,9 +29,16 @@ def heading_cost(err_rad):
     return 1.0 - np.exp(-(e**2) / (2.0 * math.pi**2))
 
 
-def path_cost(sum_e_m, lookahead_m: float):
-    """C_path = 1 - exp(-1/2 (20 Sigma_e / L)^2)."""
-    z = 20.0 * np.asarray(sum_e_m) / lookahead_m
+def path_cost(sum_e_m, n_points: int, lookahead_m: float):
+    """C_path = 1 - exp(-1/2 (20 e_mean / L)^2), e_mean = Sigma_e / (number of points).
+
+    Reading: the paper's prose says "a mean per-step deviation of 5% of L maps
+    to unit normalized cost", which is 20 e_mean / L = 1; its typeset 20 Sigma_e / L
+    with the plain sum saturates C_path at ~1 for every candidate once the mean
+    deviation passes L / (20 N) (2 mm for the paper's case), so path fidelity
+    would stop discriminating.
+    """
+    z = 20.0 * (np.asarray(sum_e_m) / n_points) / lookahead_m
     return 1.0 - np.exp(-0.5 * z**2)
 
 
@@ -58,12 +65,12 @@ class Costs:
 
 
 def evaluate_costs(
-    end_x, end_y, end_psi, sum_e, c_obs, feasible, goal_x: float, goal_y: float, goal_psi: float,
+    end_x, end_y, end_psi, sum_e, n_points: int, c_obs, feasible, goal_x: float, goal_y: float, goal_psi: float,
     lookahead_m: float, d_eff: float, d_threshold: float, w_g: float, w_h: float, w_p: float, w_obs: float,
 ) -> Costs:
     cg = goal_cost(np.hypot(end_x - goal_x, end_y - goal_y), lookahead_m)
     ch = heading_cost(end_psi - goal_psi)
-    cp = path_cost(sum_e, lookahead_m)
+    cp = path_cost(sum_e, n_points, lookahead_m)
     co = np.clip(c_obs, 0.0, 1.0)
     sigma = sigmoid_scale(d_eff, d_threshold)
     wg = w_g * (1.0 + 2.0 * sigma)

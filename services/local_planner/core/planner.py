@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Callable
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core import kernels
@@ -49,9 +50,13 @@ REASON_EMERGENCY = "emergency_brake"
 REASON_NO_FEASIBLE = "no_feasible_trajectory"
 REASON_COMPLETED = "completed"
 
+replace = msgspec.structs.replace
 
-@dataclass(frozen=True)
-class PlannerState:
+
+class PlannerState(msgspec.Struct, frozen=True):
+    """Everything carried between cycles (a frozen Struct: replacing a field each
+    stage costs well under a microsecond, a dataclass replace several)."""
+
     route_id: str = ""
     revision: int = -1
     pointer: int = 0
@@ -315,7 +320,7 @@ class Planner:
                                  float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                                  bool(opt.sdf_shortcut), float(opt.peak_threshold), c_max, i_max, c_obs, status)
         feasible = status == kernels.STATUS_FEASIBLE
-        costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], sum_e, c_obs, feasible,
+        costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], sum_e, n_steps + 1, c_obs, feasible,
                                goal.x, goal.y, goal.psi, L, d_eff, ctx.d_threshold_m,
                                ctx.w_goal, ctx.w_heading, ctx.w_path, ctx.w_obs)
         table = CandidateTable(
