@@ -146,7 +146,6 @@ def print_table(r: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="steerstack bench planner", description=__doc__.splitlines()[0])
-    ap.add_argument("what", nargs="?", default="planner", choices=["planner"])
     ap.add_argument("--candidates", type=int, default=25)
     ap.add_argument("--cycles", type=int, default=2000)
     ap.add_argument("--compare-sweep", action="store_true", help="also run with the sweep shortcut off, side by side")

@@ -12,8 +12,8 @@ construction. Usage (an evaluator, the service shell)::
     sim.ground_truth()  -> Truth              # exact, for evaluation
 
 Controller (DESIGN.md, wire semantics): point 0 of the latest trajectory is
-the immediate command, v[0] the speed set-point and delta[0] the steering
-set-point, held until the next trajectory. Watchdog: when no trajectory
+the immediate command; until the next trajectory the set-points follow its
+time axis, steering read `steer_preview_s` ahead to cancel the actuator lag. Watchdog: when no trajectory
 arrived for `watchdog_timeout_s` the speed set-point is 0 (the plant brakes
 at hard_decel_mps2) and the steering angle is held.
 """
@@ -40,6 +40,9 @@ from services.vehicle_sim.true_world import GridCells, TrueWorld
 class SimParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # No fresh trajectory for this long (s): brake to a stop.
     watchdog_timeout_s: Annotated[float, Meta(gt=0.0, le=5.0)] = 0.3
+    # The controller reads the steering set-point this far ahead on the trajectory's
+    # time axis to cancel the actuator lag (s); None: the profile's steer_lag_s.
+    steer_preview_s: Annotated[float, Meta(ge=0.0, le=2.0)] | None = None
 
 
 class Pose(msgspec.Struct, frozen=True):
@@ -69,6 +72,7 @@ class Truth(msgspec.Struct, frozen=True):
 class TrajectoryLike(Protocol):
     v: Sequence[float]
     delta: Sequence[float]
+    t: Sequence[float]  # seconds after the planning cycle; point 0 is the immediate command
 
 
 class VehicleSim:
@@ -100,7 +104,7 @@ class VehicleSim:
         self.now_s = 0.0
         self.distance_travelled_m = 0.0
         self.collision_count = 0
-        self._command: tuple[float, float] | None = None
+        self._command: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (t, v, delta)
         self._command_s = -math.inf
         self._watchdog = True
         self._clearance_m, self._collision = 0.0, False
@@ -108,15 +112,33 @@ class VehicleSim:
 
     # -- inputs ----------------------------------------------------------
     def apply_trajectory(self, trajectory: TrajectoryLike, now_s: float) -> str:
-        """Take point 0 of a trajectory as the command; returns '' or why it was rejected."""
-        if len(trajectory.v) == 0 or len(trajectory.delta) == 0:
+        """Take a trajectory as the command; returns '' or why it was rejected.
+
+        Point 0 is the immediate command; the later points are the feed-forward
+        preview (paper I): between planning cycles the controller follows the
+        trajectory in time, and reads the steering angle `steer_preview_s` ahead
+        so the steering lag does not halve the planned steering rate.
+        """
+        n = min(len(trajectory.v), len(trajectory.delta), len(trajectory.t))
+        if n == 0:
             return "empty trajectory"
-        v0, d0 = float(trajectory.v[0]), float(trajectory.delta[0])
-        if not (math.isfinite(v0) and math.isfinite(d0)):
-            return f"non-finite point 0 (v={v0}, delta={d0})"
-        self._command = (v0, d0)
+        t = np.asarray(trajectory.t[:n], dtype=float)
+        v = np.asarray(trajectory.v[:n], dtype=float)
+        d = np.asarray(trajectory.delta[:n], dtype=float)
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(v)) and np.all(np.isfinite(d))):
+            return "non-finite trajectory point"
+        if n > 1 and not np.all(np.diff(t) > 0.0):
+            return "trajectory times are not increasing"
+        self._command = (t, v, d)
         self._command_s = now_s
         return ""
+
+    def set_point(self, now_s: float) -> tuple[float, float]:
+        """The controller's (speed, steering) set-points at `now_s` from the latest trajectory."""
+        t, v, d = self._command
+        elapsed = now_s - self._command_s
+        lead = self.profile.steer_lag_s if self.params.steer_preview_s is None else self.params.steer_preview_s
+        return float(np.interp(t[0] + elapsed, t, v)), float(np.interp(t[0] + elapsed + lead, t, d))
 
     # -- time ------------------------------------------------------------
     def step(self, dt: float, now_s: float) -> None:
@@ -124,7 +146,7 @@ class VehicleSim:
         if not dt > 0.0:
             raise ValueError(f"dt={dt} must be > 0")
         self._watchdog = self._command is None or now_s - self._command_s >= self.params.watchdog_timeout_s
-        v_cmd, delta_cmd = (0.0, self.state.delta) if self._watchdog else self._command
+        v_cmd, delta_cmd = (0.0, self.state.delta) if self._watchdog else self.set_point(now_s)
         before = self.state
         self.state = step_plant(before, v_cmd, delta_cmd, dt, self.profile)
         self.distance_travelled_m += math.hypot(self.state.x - before.x, self.state.y - before.y)

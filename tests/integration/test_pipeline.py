@@ -48,13 +48,7 @@ def messages(mcap: Path) -> dict[str, list]:
 
 
 @pytest.mark.timeout(420)
-@pytest.mark.parametrize("scenario", [
-    "warehouse_aisle",
-    pytest.param("field_headland", marks=pytest.mark.xfail(
-        run=False, reason="open defect: under the 1.5 m GNSS bias the tractor swings wide in the headland turn, "
-                          "loops and does not finish within the time limit (issue 3 note)")),
-    "construction_pedestrian",
-])
+@pytest.mark.parametrize("scenario", ["warehouse_aisle", "field_headland", "construction_pedestrian"])
 def test_scenario_completes_without_collision(scenario, tmp_path):
     rc, mcap = run_demo(scenario, tmp_path)
     by_key = messages(mcap)
@@ -72,8 +66,6 @@ def test_scenario_completes_without_collision(scenario, tmp_path):
         t0 = trajs[0].log_time_ns
         after = [t for m, t in zip(by_key[keys.GROUND_TRUTH.for_vehicle(VEHICLE)], truth) if t0 < m.log_time_ns < t0 + 2e9]
         assert min(abs(t.v) for t in after) < 0.05
-        if rc != 0:
-            pytest.xfail("open defect: after the e-brake the truck sometimes does not resume and times out (issue 3 note)")
     assert rc == 0, f"demo exit {rc}: see {tmp_path}"
 
 

@@ -8,7 +8,7 @@ import pytest
 
 from common.scenario import Actor, Circle, Mission, Noise, Perception, Scenario, Start, World, load_scenario
 from common.schemas import Header, Trajectory
-from services.vehicle_sim.core import VehicleSim
+from services.vehicle_sim.core import SimParams, VehicleSim
 
 DT = 0.02
 
@@ -59,6 +59,27 @@ def test_executes_point_zero():
     assert not gt.watchdog
     assert gt.v == pytest.approx(0.5 * DT)  # accelerating at 0.5 m/s^2 towards v[0]
     assert gt.delta > 0.0
+
+
+def test_set_points_follow_the_trajectory_in_time_with_steering_preview():
+    sim = VehicleSim(scenario(), seed=0, params=SimParams(steer_preview_s=0.15))
+    traj = msgspec.structs.replace(trajectory(1.0), t=[0.1, 0.2, 0.3, 0.4], v=[1.0, 1.2, 1.4, 1.6],
+                                   delta=[0.1, 0.2, 0.3, 0.4], x=[0.0] * 4, y=[0.0] * 4, psi=[0.0] * 4)
+    assert sim.apply_trajectory(traj, 5.0) == ""
+    # At receipt: speed at t[0] = 0.1 -> 1.0; steering at 0.1 + 0.15 = 0.25 -> 0.25 (linear between 0.2 and 0.3).
+    v, d = sim.set_point(5.0)
+    assert v == pytest.approx(1.0) and d == pytest.approx(0.25)
+    # 0.1 s later: speed at 0.2 -> 1.2; steering at 0.35 -> 0.35.
+    v, d = sim.set_point(5.1)
+    assert v == pytest.approx(1.2) and d == pytest.approx(0.35)
+    # Past the end the last point holds.
+    assert sim.set_point(6.0) == pytest.approx((1.6, 0.4))
+
+
+def test_trajectory_times_must_increase():
+    sim = VehicleSim(scenario(), seed=0)
+    traj = msgspec.structs.replace(trajectory(1.0), t=[0.2, 0.1], v=[1.0, 1.0], delta=[0.0, 0.0])
+    assert sim.apply_trajectory(traj, 0.0) == "trajectory times are not increasing"
 
 
 def test_watchdog_trips_at_300_ms_and_brakes_at_hard_decel():

@@ -1,0 +1,23 @@
+"""`steerstack bench WHAT ...`: the benchmarks, each printing figures (never pass/fail timing)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHES = {
+    "planner": "benchmarks.planner_bench",  # the seven-stage cycle on the paper's XII-A case
+    "pipeline": "benchmarks.pipeline_bench",  # cross-process latencies, recorder completeness
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0] not in BENCHES:
+        print(f"usage: steerstack bench {{{','.join(BENCHES)}}} [options]  (--help after the name)", file=sys.stderr)
+        return 2
+    return importlib.import_module(BENCHES[argv[0]]).main(argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
