@@ -26,12 +26,13 @@ import threading
 import time
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
 from common import keys, logs
 from common.bus import Bus, BusConfig
 from common.clock import Stamper
-from common.schemas import EmergencyBrake, GlobalPath, PlannerCommand, SdfTile, Trajectory, VehicleState
+from common.schemas import EmergencyBrake, GlobalPath, Header, PlannerCommand, SdfTile, Trajectory, VehicleState
 from deploy.launcher import free_port
 from services.recorder.readback import read_messages
 
@@ -64,14 +65,15 @@ def _pct(samples_s: list[float]) -> dict:
             "max_ms": float(ms.max())}
 
 
-def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path) -> dict:
+def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path, planner_rate_hz: float = 10.0) -> dict:
     port = free_port("127.0.0.1")
     logs.configure("warning")
     bus = Bus(BusConfig(listen=[f"tcp/127.0.0.1:{port}"]), logs.get("bench_pipeline"))
     mcap = workdir / "bench.mcap"
     recorder = _spawn("services.recorder", port, workdir / "recorder.log", "--out", str(mcap))
     planner = _spawn("services.local_planner", port, workdir / "local_planner.log", "--vehicle-profile",
-                     "warehouse_amr", "--context", "precision_arrival", "--candidates", str(candidates))
+                     "warehouse_amr", "--context", "precision_arrival", "--candidates", str(candidates),
+                     "--rate-hz", str(planner_rate_hz))
     sent_state: dict[int, float] = {}
     sent_ebrake: dict[int, float] = {}
     state_lat: list[float] = []
@@ -103,7 +105,7 @@ def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path) -> dict
         }
         n = 400
         x = np.arange(n) * 0.25
-        path = GlobalPath(st["path"].header(), "bench", 0, x.tolist(), [0.0] * n, [0.0] * n, [1.0] * n, [0.0] * n,
+        path = GlobalPath(Header(V, 0, 0), "bench", 0, x.tolist(), [0.0] * n, [0.0] * n, [1.0] * n, [0.0] * n,
                           [1] * n, [0] * n)
         tile = np.zeros((200, 200), np.float32)
         tile[20:40, 120:140] = 1.0  # an obstacle beside the fan: some sweeps run in full
@@ -123,8 +125,8 @@ def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path) -> dict
                 if ebrake_up:  # heartbeat while set, then release
                     pubs["eb"].put(EmergencyBrake(st["eb"].header(), False, "bench"))
                     ebrake_up = False
-            if k % 50 == 0:
-                pubs["path"].put(path)
+            if k % 50 == 0:  # re-published at 1 Hz with a fresh header, as the global planner does
+                pubs["path"].put(msgspec.structs.replace(path, header=st["path"].header()))
             if round(now, 1) in ebrake_at and not ebrake_up:
                 ebrake_at.discard(round(now, 1))
                 hdr = st["eb"].header()
@@ -152,6 +154,7 @@ def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path) -> dict
         c["dropped"] = c["published"] - c["recorded"]
     return {
         "candidates": candidates,
+        "planner_rate_hz": planner_rate_hz,
         "duration_s": duration_s,
         "state_to_trajectory": _pct(state_lat) if state_lat else None,
         "ebrake_to_zero_velocity": _pct(ebrake_lat) if ebrake_lat else None,
@@ -162,7 +165,8 @@ def run(candidates: int, duration_s: float, ebrakes: int, workdir: Path) -> dict
 
 
 def print_report(r: dict) -> None:
-    print(f"pipeline bench: local_planner --candidates {r['candidates']}, {r['duration_s']:g} s")
+    print(f"pipeline bench: local_planner --candidates {r['candidates']} --rate-hz {r['planner_rate_hz']:g}, "
+          f"{r['duration_s']:g} s")
     for name in ("state_to_trajectory", "ebrake_to_zero_velocity"):
         p = r[name]
         if p is None:
@@ -181,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--candidates", type=int, default=25)
     ap.add_argument("--duration", type=float, default=20.0, help="seconds of full-rate traffic")
     ap.add_argument("--ebrakes", type=int, default=40, help="e-brake rising edges spread over the run")
+    ap.add_argument("--planner-rate-hz", type=float, default=10.0,
+                    help="planning rate; raise it to keep the optimizer busy while e-brakes arrive")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if not 1 <= args.candidates <= 4096:
@@ -188,7 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     if not 3.0 <= args.duration <= 3600.0:
         ap.error(f"--duration {args.duration} must be in [3, 3600] s")
     with tempfile.TemporaryDirectory(prefix="steerstack-bench-") as tmp:
-        r = run(args.candidates, args.duration, args.ebrakes, Path(tmp))
+        r = run(args.candidates, args.duration, args.ebrakes, Path(tmp), args.planner_rate_hz)
     if args.json:
         print(json.dumps(r))
     else:
