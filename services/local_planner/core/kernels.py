@@ -99,7 +99,13 @@ def sweep_candidates(  # pragma: no cover - compiled
     half_w = cols * res / 2.0  # B
     half_h = rows * res / 2.0  # S
     n_fp = fp_x.shape[0]
-    for i in nb.prange(traj_x.shape[0]):
+    n_c = traj_x.shape[0]
+    half = (n_c + 1) // 2
+    for slot in nb.prange(n_c):
+        # prange hands each thread a contiguous block; a block of neighbouring
+        # candidates tends to hit (and stop early) together, so candidates are
+        # interleaved (0, 2, 4, ... then 1, 3, ...) to balance the two cores.
+        i = 2 * slot if slot < half else 2 * (slot - half) + 1
         c_max = -1.0
         i_max = 0
         c_sum = 0.0
