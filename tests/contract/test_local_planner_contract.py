@@ -89,7 +89,7 @@ def planner_process(tmp_path_factory):
         wait_alive(bus, proc, log_path, V, "local_planner", timeout_s=60.0)
         feeder = Feeder(bus)
         feeder.thread.start()
-        yield proc, bus, feeder, trajs, statuses
+        yield proc, bus, feeder, trajs, statuses, log_path
     finally:
         if feeder is not None:
             feeder.stop()
@@ -109,7 +109,7 @@ def wait_for(pred, timeout=5.0):
 
 
 def test_plans_at_10_hz_with_input_refs(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
     assert wait_for(lambda: any(t.source == "optimizer" for _, t in trajs[-5:]), 10)
     n0 = len(trajs)
     time.sleep(2.0)
@@ -123,7 +123,7 @@ def test_plans_at_10_hz_with_input_refs(planner_process):
 
 
 def test_ebrake_rising_edge_publishes_zero_velocity_at_once(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
     latencies = []
     for _ in range(5):
         n0 = len(trajs)
@@ -139,20 +139,26 @@ def test_ebrake_rising_edge_publishes_zero_velocity_at_once(planner_process):
     assert float(np.median(latencies)) < 0.05
 
 
-def test_malformed_input_is_dropped_and_service_keeps_running(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
-    raw = bus.session.declare_publisher(keys.STATE.for_vehicle(V))
+INPUT_TOPICS = (keys.STATE, keys.PATH, keys.SDF, keys.THREAT, keys.EBRAKE, keys.PLANNER_COMMAND)
+
+
+@pytest.mark.parametrize("topic", INPUT_TOPICS, ids=lambda t: f"{t.service}/{t.topic}")
+def test_malformed_input_is_dropped_with_a_log_line_and_service_keeps_running(planner_process, topic):
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
+    key = topic.for_vehicle(V)
+    raw = bus.session.declare_publisher(key)
     raw.put(b"{not json")
     raw.put(b'{"header": {"vehicle": "lp1", "seq": -4, "stamp_ns": 1}, "x": "a"}')
     raw.undeclare()
+    assert wait_for(lambda: log_path.read_text().count(f'"key": "{key}"') >= 2, 3), log_path.read_text()[-2000:]
     n0 = len(trajs)
     time.sleep(0.5)
     assert proc.poll() is None
-    assert len(trajs) > n0
+    assert len(trajs) > n0 and trajs[-1][1].source == "optimizer"
 
 
 def test_stale_sdf_stops_the_vehicle(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
     feeder.send_sdf = False
     try:
         assert wait_for(lambda: trajs and trajs[-1][1].reason == "stale_sdf", 3)
@@ -163,7 +169,7 @@ def test_stale_sdf_stops_the_vehicle(planner_process):
 
 
 def test_stale_state_stops_the_vehicle(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
     feeder.send_state = False
     try:
         assert wait_for(lambda: trajs and trajs[-1][1].reason == "stale_state", 3)
@@ -173,7 +179,7 @@ def test_stale_state_stops_the_vehicle(planner_process):
 
 
 def test_trajectory_decodes_against_schema(planner_process):
-    proc, bus, feeder, trajs, statuses = planner_process
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
     from common.schemas import encode
 
     _, t = trajs[-1]

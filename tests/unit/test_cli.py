@@ -39,3 +39,13 @@ def test_an_unknown_service_says_so(capsys):
 def test_launch_with_an_unknown_descriptor_fails_with_the_known_ones(capsys):
     assert cli.main(["launch", "no_such_descriptor"]) == 2
     assert "default, fleet" in capsys.readouterr().err
+
+
+def test_committed_wire_docs_match_the_code(tmp_path):
+    # docs/wire is what the README links; regenerate with `steerstack schemas --out docs/wire`.
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[2] / "docs" / "wire"
+    assert cli.main(["schemas", "--out", str(tmp_path)]) == 0
+    fresh = {p.name: p.read_text() for p in tmp_path.iterdir()}
+    assert {p.name: p.read_text() for p in committed.iterdir()} == fresh
