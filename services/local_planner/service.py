@@ -159,6 +159,11 @@ class VehicleChannel:
         if msg.header.vehicle != self.vehicle:
             self.log.warning("message_dropped", input=name, error=f"header.vehicle={msg.header.vehicle!r}")
             return
+        prev = self.latest[name]
+        if name == "path" and prev is not None and (prev.msg.route_id, prev.msg.revision) == (msg.route_id, msg.revision):
+            # The 1 Hz re-publication of the same path: keep the converted (and prepared) one.
+            self.latest[name] = Latest(msg, prev.core, time.monotonic())
+            return
         try:
             core = conv(msg)
         except Exception as exc:  # shape/length mismatch the schema cannot express
@@ -211,8 +216,7 @@ class VehicleChannel:
             sdf_seq=sdf.msg.header.seq if sdf else -1, threat_seq=threat.msg.header.seq if threat else -1,
             command_seq=cmd.msg.header.seq if cmd else -1, ebrake_seq=eb.msg.header.seq if eb else -1,
         )
-        before = self.state_planner
-        out, self.state_planner = planner.step(before, inputs, cycle_ns)
+        out, self.state_planner = planner.step(self.state_planner, inputs, cycle_ns)
         with self._traj_lock:
             self.pub_traj.put(trajectory_msg(self.stamp_traj, out.trajectory, cycle_ns, refs))
         self.pub_status.put(status_msg(self.stamp_status, out, cycle_ns, active, refs, self.state_planner.route_id))
