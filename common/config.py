@@ -36,3 +36,19 @@ def load_toml(path: str | Path, type_: type[T]) -> T:
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     return decode_mapping(raw, type_, str(path))
+
+
+def named_files(directory: Path) -> list[str]:
+    """The names (stems) of the TOML files in a directory of named configurations."""
+    return sorted(p.stem for p in Path(directory).glob("*.toml"))
+
+
+def resolve_named(name_or_path: str | Path, directory: Path, what: str) -> Path:
+    """`name` -> directory/name.toml (it must exist); a path ending in .toml is taken as is."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml":
+        return p
+    p = Path(directory) / f"{name_or_path}.toml"
+    if not p.exists():
+        raise ConfigError(f"{what} {str(name_or_path)!r} not found; known: {', '.join(named_files(directory))}")
+    return p

@@ -13,7 +13,7 @@ from typing import Annotated, Literal
 import msgspec
 from msgspec import Meta
 
-from common.config import ConfigError, load_toml
+from common.config import ConfigError, load_toml, named_files, resolve_named
 from common.vehicle import VehicleProfile, load_vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -160,17 +160,11 @@ NOISE_PRESETS = {
 
 
 def available() -> list[str]:
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+    return named_files(SCENARIO_DIR)
 
 
 def resolve_path(name_or_path: str | Path) -> Path:
-    p = Path(name_or_path)
-    if p.suffix == ".toml":
-        return p
-    p = SCENARIO_DIR / f"{name_or_path}.toml"
-    if not p.exists():
-        raise ConfigError(f"scenario {name_or_path!r} not found; known: {', '.join(available())}")
-    return p
+    return resolve_named(name_or_path, SCENARIO_DIR, "scenario")
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:

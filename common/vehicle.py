@@ -14,7 +14,7 @@ from typing import Annotated
 import msgspec
 from msgspec import Meta
 
-from common.config import ConfigError, load_toml
+from common.config import load_toml, named_files, resolve_named
 
 PROFILE_DIR = Path(__file__).parent / "vehicles"
 
@@ -62,14 +62,9 @@ class VehicleProfile(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 
 def available() -> list[str]:
-    return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+    return named_files(PROFILE_DIR)
 
 
 def load_vehicle(name_or_path: str | Path) -> VehicleProfile:
     """A profile by name (`warehouse_amr`) or by path to a TOML file."""
-    p = Path(name_or_path)
-    if p.suffix != ".toml":
-        p = PROFILE_DIR / f"{name_or_path}.toml"
-        if not p.exists():
-            raise ConfigError(f"vehicle profile {name_or_path!r} not found; known: {', '.join(available())}")
-    return load_toml(p, VehicleProfile)
+    return load_toml(resolve_named(name_or_path, PROFILE_DIR, "vehicle profile"), VehicleProfile)

@@ -17,7 +17,7 @@ import msgspec
 from msgspec import Meta
 
 from common import keys
-from common.config import ConfigError, load_toml
+from common.config import ConfigError, load_toml, resolve_named
 
 DESCRIPTOR_DIR = Path(__file__).resolve().parent / "descriptors"
 
@@ -140,14 +140,7 @@ class Descriptor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
 def resolve(name_or_path: str | Path) -> Path:
     """`default` -> deploy/descriptors/default.toml; a path ending in .toml is taken as is."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml":
-        return p
-    p = DESCRIPTOR_DIR / f"{name_or_path}.toml"
-    if not p.exists():
-        known = ", ".join(sorted(f.stem for f in DESCRIPTOR_DIR.glob("*.toml")))
-        raise ConfigError(f"descriptor {name_or_path!r} not found; known: {known}")
-    return p
+    return resolve_named(name_or_path, DESCRIPTOR_DIR, "descriptor")
 
 
 def load_descriptor(name_or_path: str | Path) -> Descriptor:

@@ -24,7 +24,7 @@ from typing import Annotated
 import msgspec
 from msgspec import Meta
 
-from common.config import ConfigError, decode_mapping
+from common.config import ConfigError, decode_mapping, named_files, resolve_named
 from common.vehicle import VehicleProfile, load_vehicle
 
 HERE = Path(__file__).resolve().parent.parent
@@ -132,7 +132,7 @@ def _read(path: Path) -> dict:
 
 
 def available_contexts() -> list[str]:
-    return sorted(p.stem for p in CONTEXT_DIR.glob("*.toml"))
+    return named_files(CONTEXT_DIR)
 
 
 def load_params(
@@ -144,9 +144,7 @@ def load_params(
 ) -> PlannerParams:
     """Merge context file, vehicle tuning and overrides; validate once."""
     profile = vehicle if isinstance(vehicle, VehicleProfile) else load_vehicle(vehicle)
-    ctx_path = CONTEXT_DIR / f"{context}.toml"
-    if not ctx_path.exists():
-        raise ConfigError(f"mission context {context!r} not found; known: {', '.join(available_contexts())}")
+    ctx_path = resolve_named(context, CONTEXT_DIR, "mission context")
     sources = [str(ctx_path)]
     ctx = _read(ctx_path)
     opt: dict = {}
