@@ -10,6 +10,8 @@ not a rate dimensionally), losing the extremes the paper says are kept.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -20,9 +22,17 @@ def steering_rate_bound(speed: float, v_max: float, u0: float, d_eff: float, u_m
     return min(u_speed, u_prox)
 
 
+@functools.lru_cache(maxsize=16)
+def shaping_grid(n_candidates: int, eps: float) -> np.ndarray:
+    """n^3 / max(|n|, eps) on N_c uniform samples n of [-1, 1] (fixed per parameter set)."""
+    n = np.linspace(-1.0, 1.0, n_candidates)
+    grid = n**3 / np.maximum(np.abs(n), eps)
+    grid.flags.writeable = False
+    return grid
+
+
 def shaped_rates(u_max: float, n_candidates: int, eps: float) -> np.ndarray:
     """N_c uniform samples of [-u_max, u_max] through the cubic shaping."""
     if n_candidates == 1 or u_max == 0.0:
         return np.zeros(n_candidates)
-    u = np.linspace(-1.0, 1.0, n_candidates)
-    return u_max * u**3 / np.maximum(np.abs(u), eps)
+    return u_max * shaping_grid(n_candidates, eps)
