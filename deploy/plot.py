@@ -7,6 +7,10 @@ intervals, perceived obstacles as faint markers, and e-brake rising edges as
 red crosses where the vehicle was. Right: speed, steering angle, path
 deviation and completion score over time (log time from the first message).
 
+A rotated recording (`run.mcap`, `run-001.mcap`, ...) is drawn whole from its
+first file. Messages from an older schema version decode as long as they
+carry the fields the picture needs (later fields take their defaults).
+
 Fleet recordings get one colour per vehicle (global path, footprints and
 time series); the driven path keeps the shared speed colour scale. Whatever
 is missing (a topic, the scenario) is skipped and named in the title.
@@ -34,7 +38,7 @@ from common import keys  # noqa: E402
 from common.config import ConfigError  # noqa: E402
 from common.scenario import Scenario, load_grid, load_scenario  # noqa: E402
 from common.schemas import EmergencyBrake, GlobalPath, GroundTruth, PerceivedObstacles, PlannerStatus  # noqa: E402
-from services.recorder.readback import read_messages, read_metadata  # noqa: E402
+from services.recorder.readback import read_messages, read_metadata, recording_files  # noqa: E402
 
 FOOTPRINTS_PER_VEHICLE = 12
 MAX_OBSTACLE_MARKERS = 3000
@@ -53,10 +57,10 @@ class VehicleTrack:
 
 
 def collect_tracks(mcap_path: str | Path) -> tuple[dict[str, VehicleTrack], int]:
-    """Per-vehicle tracks and the first log time of the recording (0 if empty)."""
+    """Per-vehicle tracks and the first log time of the recording (0 if empty), rotated files included."""
     tracks: dict[str, VehicleTrack] = {}
     t0 = None
-    for rec in read_messages(mcap_path):
+    for rec in read_messages(recording_files(mcap_path)):
         t0 = rec.log_time_ns if t0 is None else min(t0, rec.log_time_ns)
         parsed = keys.parse(rec.key)
         msg = rec.message
@@ -118,7 +122,9 @@ def footprint_indices(x: np.ndarray, y: np.ndarray, count: int) -> np.ndarray:
 
 
 def _resolve_scenario(mcap_path: Path, scenario: str | Path | None) -> tuple[Scenario | None, str]:
-    ref = scenario or read_metadata(mcap_path).get("recording", {}).get("scenario", "")
+    info = read_metadata(mcap_path).get("recording", {})
+    recorded_path = info.get("scenario_path", "")
+    ref = scenario or (recorded_path if recorded_path and Path(recorded_path).exists() else info.get("scenario", ""))
     if not ref:
         return None, "no scenario"
     try:

@@ -1,4 +1,4 @@
-"""Recorder core: bus traffic -> one MCAP file (DESIGN.md, Zenoh/MCAP facts).
+"""Recorder core: bus traffic -> MCAP files (DESIGN.md, Zenoh/MCAP facts; issue 4).
 
 Pure logic over plain inputs: `write(key, payload, log_ns)` appends one
 received sample. No Zenoh here; the shell feeds this object from ONE writer
@@ -6,15 +6,23 @@ thread (the mcap Writer has no locking).
 
 File layout choices:
 - one channel per key expression, message encoding "json" (the wire encoding);
-- the message's JSON Schema per channel (encoding "jsonschema", root object
-  inline so Foxglove reads it); a key that is not in `common.keys` still gets
-  recorded, on a schemaless channel;
+- the message's JSON Schema per channel (encoding "jsonschema"), fully inline
+  the way Foxglove's reader takes it (`foxglove.json_schema`); a key that is
+  not in `common.keys` still gets recorded, on a schemaless channel;
 - log time = receive time, publish time = the header's `stamp_ns` (the source
-  stamp) when the payload has one, else the receive time;
+  stamp) when the payload has one, else the receive time; sequence = the
+  per-key receive counter, continued across rotated files;
 - zstd chunks of `chunk_size_bytes` (256 KiB by default): a writer killed
   before `finish()` loses at most the open chunk;
-- metadata "recording" at start (scenario, descriptor, version, start time,
-  command line) and "recorder_counts" (messages per key) at finish.
+- visualization channels (`viz/{vehicle}/...`, Foxglove schemas) derived from
+  the raw samples by a `foxglove.Visualizer`, counted apart from the raw ones;
+- rotation: once a file holds `rotate_bytes` (plus at most one chunk) or spans
+  `rotate_ns` of log time, it is finished (summary, index, counts) and the
+  next sample opens `<stem>-001.mcap`, `<stem>-002.mcap`, ...;
+- metadata in every file: "recording" (RecordingInfo and the file's segment
+  number), "parameters" (the run's parameters, JSON text) at start;
+  "recorder_counts" and "recorder_viz_counts" (messages per key in THIS file)
+  at finish.
 """
 
 from __future__ import annotations
@@ -27,9 +35,12 @@ from mcap.writer import CompressionType, Writer
 from msgspec import Meta
 
 from common import keys, schemas
+from services.recorder import foxglove
 
 RECORDING_METADATA = "recording"
+PARAMETERS_METADATA = "parameters"
 COUNTS_METADATA = "recorder_counts"
+VIZ_COUNTS_METADATA = "recorder_viz_counts"
 MESSAGE_ENCODING = "json"
 SCHEMA_ENCODING = "jsonschema"
 PROFILE = "steerstack"
@@ -38,19 +49,25 @@ PROFILE = "steerstack"
 class RecorderParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # Small chunks bound what a SIGKILL loses; large ones compress better.
     chunk_size_bytes: Annotated[int, Meta(ge=4 * 1024, le=64 * 1024 * 1024)] = 256 * 1024
+    rotate_bytes: Annotated[int, Meta(ge=0)] = 0  # 0: no size rotation
+    rotate_ns: Annotated[int, Meta(ge=0)] = 0  # 0: no duration rotation
 
 
 class RecordingInfo(msgspec.Struct, frozen=True):
     """What the file says about the run that made it (metadata "recording")."""
 
     start_time_ns: int
-    software_version: str
+    software_version: str  # steerstack's package version
     command_line: str
     scenario: str = ""  # name or path as given to the stack
     descriptor: str = ""  # deployment descriptor path
+    recording_path: str = ""  # the first file of the recording
+    scenario_path: str = ""  # the scenario file that was loaded
+    git_describe: str = ""  # of the source tree, when it is a git checkout
 
-    def as_metadata(self) -> dict[str, str]:
-        return {name: str(value) for name, value in msgspec.structs.asdict(self).items()}
+    def as_metadata(self, segment: int = 0) -> dict[str, str]:
+        fields = {name: str(value) for name, value in msgspec.structs.asdict(self).items()}
+        return {**fields, "segment": str(segment)}
 
 
 class _StampOnly(msgspec.Struct):
@@ -82,60 +99,143 @@ def schema_name_of(key: str) -> str | None:
     return topic.schema
 
 
-class Recorder:
-    """An open MCAP file; `write` each sample, then `finish` once."""
+def segment_path(first: Path, index: int) -> Path:
+    """File `index` of a rotated recording: `run.mcap`, `run-001.mcap`, `run-002.mcap`, ..."""
+    first = Path(first)
+    return first if index == 0 else first.with_name(f"{first.stem}-{index:03d}{first.suffix}")
 
-    def __init__(self, path: Path, info: RecordingInfo, params: RecorderParams = RecorderParams()) -> None:
+
+def _schema_data(name: str) -> bytes:
+    if name in foxglove.VIZ_TYPES:
+        doc = foxglove.json_schema(foxglove.VIZ_TYPES[name], name, namespace="foxglove.")
+    else:
+        doc = foxglove.json_schema(schemas.MESSAGE_TYPES[name], name)
+    return msgspec.json.encode(doc)
+
+
+class _File:
+    """One open MCAP file of the recording."""
+
+    def __init__(self, path: Path, index: int, info: RecordingInfo, parameters: dict[str, str],
+                 chunk_size_bytes: int) -> None:
+        self.path = path
+        self._file = path.open("xb")  # never overwrite an earlier run
+        self.writer = Writer(self._file, chunk_size=chunk_size_bytes, compression=CompressionType.ZSTD)
+        self.writer.start(profile=PROFILE, library=f"steerstack-recorder {info.software_version}")
+        self.writer.add_metadata(RECORDING_METADATA, info.as_metadata(index))
+        if parameters:
+            self.writer.add_metadata(PARAMETERS_METADATA, parameters)
+        self.schema_ids: dict[str, int] = {}
+        self.channel_ids: dict[str, int] = {}
+        self.counts: dict[str, int] = {}
+        self.viz_counts: dict[str, int] = {}
+        self.first_log_ns: int | None = None
+
+    @property
+    def bytes_written(self) -> int:
+        return self._file.tell()
+
+    def channel(self, topic: str, schema_name: str | None) -> int:
+        channel_id = self.channel_ids.get(topic)
+        if channel_id is None:
+            schema_id = 0  # mcap: 0 means schemaless
+            if schema_name is not None:
+                schema_id = self.schema_ids.get(schema_name, 0)
+                if schema_id == 0:
+                    schema_id = self.writer.register_schema(schema_name, SCHEMA_ENCODING, _schema_data(schema_name))
+                    self.schema_ids[schema_name] = schema_id
+            channel_id = self.channel_ids[topic] = self.writer.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        return channel_id
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def finish(self) -> None:
+        self.writer.add_metadata(COUNTS_METADATA, {k: str(n) for k, n in sorted(self.counts.items())})
+        self.writer.add_metadata(VIZ_COUNTS_METADATA, {k: str(n) for k, n in sorted(self.viz_counts.items())})
+        self.writer.finish()
+        self._file.close()
+
+
+class Recorder:
+    """An open recording (one file, or several when it rotates); `write` each sample, then `finish` once.
+
+    `visualizer`, if given, derives Foxglove topics from the raw samples (in the caller's thread).
+    """
+
+    def __init__(self, path: Path, info: RecordingInfo, params: RecorderParams = RecorderParams(),
+                 parameters: dict[str, str] | None = None, visualizer: foxglove.Visualizer | None = None) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = self.path.open("xb")  # never overwrite an earlier run
-        self._writer = Writer(self._file, chunk_size=params.chunk_size_bytes, compression=CompressionType.ZSTD)
-        self._writer.start(profile=PROFILE, library=f"steerstack-recorder {info.software_version}")
-        self._writer.add_metadata(RECORDING_METADATA, info.as_metadata())
-        self._schema_ids: dict[str, int] = {}
-        self._channel_ids: dict[str, int] = {}
-        self.counts: dict[str, int] = {}
+        self.params = params
+        self.visualizer = visualizer
+        self._info = msgspec.structs.replace(info, recording_path=info.recording_path or str(self.path))
+        self._parameters = dict(parameters or {})
+        self.paths: list[Path] = []
+        self.counts: dict[str, int] = {}  # raw messages per key, all files
+        self.viz_counts: dict[str, int] = {}  # derived viz messages per topic, all files
+        self._current: _File | None = self._open(0)
         self.finished = False
 
     def write(self, key: str, payload: bytes, log_ns: int, publish_ns: int | None = None) -> None:
         """Append one sample received at `log_ns`; `publish_ns` overrides the header stamp."""
         if self.finished:
             raise RuntimeError("recorder already finished")
-        channel_id = self._channel_ids.get(key)
-        if channel_id is None:
-            channel_id = self._channel_ids[key] = self._register_channel(key)
+        f = self._file_for(log_ns)
         if publish_ns is None:
             publish_ns = header_stamp_ns(payload)
         sequence = self.counts.get(key, 0)
-        self._writer.add_message(
-            channel_id,
+        f.writer.add_message(
+            f.channel(key, schema_name_of(key)),
             log_time=log_ns,
             data=payload,
             publish_time=log_ns if publish_ns is None else publish_ns,
             sequence=sequence,
         )
         self.counts[key] = sequence + 1
+        f.counts[key] = f.counts.get(key, 0) + 1
+        if self.visualizer is not None:
+            for viz in self.visualizer.observe(key, payload, log_ns):
+                self._write_viz(f, viz)
 
     def flush(self) -> None:
         """Push finished chunks to the OS (call when idle) so a killed process leaves them on disk."""
-        self._file.flush()
+        if self._current is not None:
+            self._current.flush()
 
     def finish(self) -> dict[str, int]:
-        """Write the counts, the summary and the message index; close the file."""
-        if self.finished:
-            return dict(self.counts)
-        self._writer.add_metadata(COUNTS_METADATA, {k: str(n) for k, n in sorted(self.counts.items())})
-        self._writer.finish()
-        self._file.close()
-        self.finished = True
+        """Write the counts, the summary and the message index; close the file. Returns raw counts per key."""
+        if not self.finished:
+            if self._current is not None:
+                self._current.finish()
+                self._current = None
+            self.finished = True
         return dict(self.counts)
 
-    def _register_channel(self, key: str) -> int:
-        name = schema_name_of(key)
-        schema_id = 0  # mcap: 0 means schemaless
-        if name is not None:
-            schema_id = self._schema_ids.get(name, 0)
-            if schema_id == 0:
-                data = msgspec.json.encode(schemas.json_schema(schemas.MESSAGE_TYPES[name]))
-                schema_id = self._schema_ids[name] = self._writer.register_schema(name, SCHEMA_ENCODING, data)
-        return self._writer.register_channel(key, MESSAGE_ENCODING, schema_id)
+    def _write_viz(self, f: _File, viz: foxglove.VizMessage) -> None:
+        sequence = self.viz_counts.get(viz.topic, 0)
+        f.writer.add_message(
+            f.channel(viz.topic, viz.schema_name), log_time=viz.log_ns, data=viz.data, publish_time=viz.log_ns,
+            sequence=sequence,
+        )
+        self.viz_counts[viz.topic] = sequence + 1
+        f.viz_counts[viz.topic] = f.viz_counts.get(viz.topic, 0) + 1
+
+    def _open(self, index: int) -> _File:
+        f = _File(segment_path(self.path, index), index, self._info, self._parameters, self.params.chunk_size_bytes)
+        self.paths.append(f.path)
+        return f
+
+    def _file_for(self, log_ns: int) -> _File:
+        """The file this sample goes to: the current one, or the next once the current is full."""
+        f = self._current
+        p = self.params
+        if f.first_log_ns is None:
+            f.first_log_ns = log_ns
+        elif (p.rotate_bytes and f.bytes_written >= p.rotate_bytes) or (
+            p.rotate_ns and log_ns - f.first_log_ns >= p.rotate_ns
+        ):
+            f.finish()
+            f = self._current = self._open(len(self.paths))
+            f.first_log_ns = log_ns
+        return f

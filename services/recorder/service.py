@@ -5,6 +5,8 @@ cheap: callbacks of one subscriber are serialized); the mcap Writer has no
 locking, so exactly one thread touches the core. Liveliness changes of every
 service are recorded too, on their `fleet/{vehicle}/alive/{service}` keys
 (schemaless JSON `{"alive": bool}`), so a recording shows when a peer died.
+The Foxglove viz topics are derived in the writer thread too (core ->
+foxglove.Visualizer), never in the callback.
 """
 
 from __future__ import annotations
@@ -27,7 +29,10 @@ from common import keys, logs
 from common.bus import Bus
 from common.clock import now_ns
 from common.config import ConfigError
+from common.scenario import Scenario, load_scenario
+from services.local_planner.core.params import available_contexts, load_params
 from services.recorder.core import Recorder, RecorderParams, RecordingInfo
+from services.recorder.foxglove import DEFAULT_FOOTPRINT, FootprintBox, Visualizer
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_DIR = Path("recordings")
@@ -45,22 +50,40 @@ def default_out(start_ns: int) -> Path:
 
 
 def software_version() -> str:
-    """Installed distribution version, else the source tree's version and commit."""
+    """steerstack's package version: the installed distribution's, else the source tree's pyproject."""
     try:
         return importlib.metadata.version("steerstack")
     except importlib.metadata.PackageNotFoundError:
         pass
-    version = "unknown"
     pyproject = REPO_ROOT / "pyproject.toml"
     if pyproject.exists():
-        version = tomllib.loads(pyproject.read_text())["project"]["version"]
+        return tomllib.loads(pyproject.read_text())["project"]["version"]
+    return "unknown"
+
+
+def git_describe() -> str:
+    """`git describe --always --dirty` of the source tree; "" when git or the checkout is missing."""
     try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=2
-        ).stdout.strip()
+        done = subprocess.run(
+            ["git", "describe", "--always", "--dirty", "--tags"], cwd=REPO_ROOT, capture_output=True, text=True,
+            timeout=2,
+        )
     except (OSError, subprocess.TimeoutExpired):
-        commit = ""
-    return f"{version}+{commit}" if commit else version
+        return ""
+    return done.stdout.strip() if done.returncode == 0 else ""
+
+
+def run_parameters(sc: Scenario) -> dict[str, str]:
+    """The parameters in force for the scenario's vehicle, as JSON text (MCAP metadata values are strings):
+    the vehicle profile, and the planner's merged parameters for every mission context."""
+    profile = sc.vehicle_profile()
+    out = {"vehicle_profile": msgspec.json.encode(profile).decode(), "mission_context": sc.mission.context}
+    by_context = {context: load_params(profile, context) for context in available_contexts()}
+    for context, params in by_context.items():
+        out[f"context.{context}"] = msgspec.json.encode(params.context).decode()
+    # The optimizer tuning is per vehicle, the same in every context.
+    out["optimizer"] = msgspec.json.encode(load_params(profile, sc.mission.context).optimizer).decode()
+    return out
 
 
 class RecorderService:
@@ -88,7 +111,8 @@ class RecorderService:
             self.log.error("writer_stuck", queued=self._queue.qsize())
             return
         counts = self.recorder.finish()
-        self.log.info("finished", messages=sum(counts.values()), keys=len(counts))
+        self.log.info("finished", messages=sum(counts.values()), keys=len(counts),
+                      viz_messages=sum(self.recorder.viz_counts.values()), files=[str(p) for p in self.recorder.paths])
 
     def _on_sample(self, sample) -> None:
         received_ns = now_ns()
@@ -109,10 +133,13 @@ class RecorderService:
             if item is _STOP:
                 return
             key, payload, received_ns = item
+            files = len(self.recorder.paths)
             try:
                 self.recorder.write(key, payload, received_ns)
             except Exception:  # one bad sample must not end the recording
                 self.log.exception("write_failed", key=key)
+            if len(self.recorder.paths) != files:
+                self.log.info("rotated", file=str(self.recorder.paths[-1]))
             if self._queue.empty():
                 self.recorder.flush()
 
@@ -122,15 +149,34 @@ def build(bus: Bus, args: argparse.Namespace) -> RecorderService:
     out = args.out or default_out(start_ns)
     if out.exists():
         raise ConfigError(f"--out {out}: file exists; the recorder never overwrites a run")
+    sc = load_scenario(args.scenario) if args.scenario else None  # a bad scenario fails at start
     info = RecordingInfo(
         start_time_ns=start_ns,
         software_version=software_version(),
         command_line=shlex.join(sys.argv),
         scenario=str(args.scenario or ""),
         descriptor=str(args.descriptor or ""),
+        recording_path=str(out),
+        scenario_path=sc.source if sc is not None else "",
+        git_describe=git_describe(),
     )
     try:
-        params = msgspec.convert({"chunk_size_bytes": args.chunk_kib * 1024}, RecorderParams)
+        params = msgspec.convert(
+            {
+                "chunk_size_bytes": args.chunk_kib * 1024,
+                "rotate_bytes": round(args.rotate_mib * 1024 * 1024),
+                "rotate_ns": round(args.rotate_s * 1e9),
+            },
+            RecorderParams,
+        )
     except msgspec.ValidationError as exc:
-        raise ConfigError(f"--chunk-kib: {exc}") from None
-    return RecorderService(bus, Recorder(out, info, params))
+        raise ConfigError(f"--chunk-kib / --rotate-mib / --rotate-s: {exc}") from None
+    visualizer = None
+    if args.viz_rate_hz:
+        try:
+            visualizer = Visualizer(FootprintBox.of(sc.vehicle_profile()) if sc else DEFAULT_FOOTPRINT,
+                                    max_rate_hz=args.viz_rate_hz)
+        except ValueError as exc:
+            raise ConfigError(f"--viz-rate-hz: {exc}") from None
+    parameters = run_parameters(sc) if sc is not None else {}
+    return RecorderService(bus, Recorder(out, info, params, parameters=parameters, visualizer=visualizer))

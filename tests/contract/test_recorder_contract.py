@@ -84,3 +84,11 @@ def test_recorder_process_records_every_message_per_key(tmp_path):
     assert all(r.publish_time_ns == r.message.header.stamp_ns <= r.log_time_ns for r in decoded)
     # the recorder's own liveliness token was recorded too
     assert keys.alive("v1", "recorder") in counts
+    # metadata: where, what scenario and which parameters, which software
+    assert s.info["recording_path"] == str(out) and s.info["scenario_path"].endswith("warehouse_aisle.toml")
+    assert s.info["software_version"] == "0.1.0" and s.info["segment"] == "0"
+    assert {"vehicle_profile", "mission_context", "optimizer"} <= set(s.metadata["parameters"])
+    # the Foxglove scene was derived from the states, at most 10 Hz, and counted apart
+    scene = {t.key: t for t in s.topics}["viz/v1/scene"]
+    assert scene.schema_name == "foxglove.SceneUpdate" and 1 <= scene.count <= 10
+    assert "viz/v1/scene" not in s.recorder_counts and s.viz_counts["viz/v1/scene"] == scene.count

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from common import keys, schemas
-from common.schemas import Completion, Header, PlannerStatus
+from common.schemas import Completion, GroundTruth, Header, PlannerStatus
 from deploy.plot import (
     collect_tracks,
     footprint_indices,
@@ -18,8 +18,8 @@ from deploy.plot import (
     plot_recording,
     rising_edges,
 )
-from services.recorder.core import Recorder, RecordingInfo
-from tests.recorder_helpers import synthetic_run
+from services.recorder.core import Recorder, RecorderParams, RecordingInfo
+from tests.recorder_helpers import old_schema_run, synthetic_run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -115,3 +115,27 @@ def test_plot_survives_missing_topics_and_empty_files(tmp_path):
     Recorder(empty, RecordingInfo(start_time_ns=0, software_version="t", command_line="t")).finish()
     assert plot_recording(empty, tmp_path / "empty.png").read_bytes()[:8] == PNG_MAGIC
     assert main([str(tmp_path / "absent.mcap")]) == 2
+
+
+def test_plot_reads_a_recording_from_an_earlier_schema_version(tmp_path):
+    path = tmp_path / "old.mcap"
+    old_schema_run(path)  # schema_version 0; GroundTruth without distance_travelled_m, PlannerStatus without route_id
+    tracks, _ = collect_tracks(path)
+    track = tracks["v1"]
+    assert len(track.gt) == 100 and len(track.score) == 20
+    assert track.gt[50] == pytest.approx((1.0, 0.0, 0.0, 1.0, 0.0))
+    _assert_png(plot_recording(path, tmp_path / "old.png"))
+
+
+def test_plot_draws_a_rotated_recording_whole(tmp_path):
+    path = tmp_path / "run.mcap"
+    rec = Recorder(path, RecordingInfo(start_time_ns=0, software_version="t", command_line="t"),
+                   RecorderParams(rotate_ns=1_000_000_000))
+    for i in range(150):
+        gt = GroundTruth(Header("v1", i, i), x=i * 0.02, y=0.0, psi=0.0, v=1.0, delta=0.0, collision=False,
+                         min_clearance_m=1.0)
+        rec.write(keys.GROUND_TRUTH.for_vehicle("v1"), schemas.encode(gt), log_ns=i * 20_000_000)
+    rec.finish()
+    assert len(rec.paths) == 3
+    tracks, _ = collect_tracks(path)
+    assert len(tracks["v1"].gt) == 150

@@ -9,7 +9,7 @@ import pytest
 from mcap.reader import make_reader
 
 from common import keys, schemas
-from common.schemas import EmergencyBrake, GroundTruth, Header, VehicleState
+from common.schemas import EmergencyBrake, GroundTruth, Header, SdfTile, VehicleState
 from services.recorder.core import (
     COUNTS_METADATA,
     RECORDING_METADATA,
@@ -70,6 +70,10 @@ def test_counts_per_key_in_object_and_metadata(tmp_path):
         "command_line": "recorder --out x",
         "scenario": "s1",
         "descriptor": "",
+        "recording_path": str(path),  # filled in by the recorder when not given
+        "scenario_path": "",
+        "git_describe": "",
+        "segment": "0",
     }
     assert stats.message_count == 8
 
@@ -154,4 +158,74 @@ def test_never_overwrites_and_refuses_writes_after_finish(tmp_path):
 
 def test_recording_info_metadata_is_all_strings():
     assert all(isinstance(v, str) for v in INFO.as_metadata().values())
-    assert msgspec.structs.asdict(INFO).keys() == INFO.as_metadata().keys()
+    assert set(INFO.as_metadata()) == set(msgspec.structs.asdict(INFO)) | {"segment"}
+    assert INFO.as_metadata(3)["segment"] == "3"
+
+
+def _viz_recording(path):
+    from services.recorder.foxglove import FootprintBox, Visualizer
+
+    rec = Recorder(path, INFO, visualizer=Visualizer(FootprintBox(2.0, 1.0, 0.5)))
+    for i in range(50):  # 1 s of 50 Hz state and 10 Hz 4x4 tiles
+        t = i * 20_000_000
+        rec.write(STATE_KEY, schemas.encode(_state(i, t)), log_ns=t)
+        if i % 5 == 0:
+            tile = SdfTile(Header("v1", i // 5, t), 1.0, 2.0, 0.5, 4, 4, bytes(64))
+            rec.write(keys.SDF.for_vehicle("v1"), schemas.encode(tile), log_ns=t + 1)
+    rec.finish()
+    return rec
+
+
+def test_viz_channels_carry_foxglove_schemas_and_validate_against_them(tmp_path):
+    from tests.recorder_helpers import foxglove_reader_problems, schema_errors
+
+    path = tmp_path / "viz.mcap"
+    rec = _viz_recording(path)
+    assert rec.counts == {STATE_KEY: 50, keys.SDF.for_vehicle("v1"): 10}  # raw only
+    assert rec.viz_counts == {"viz/v1/scene": 10, "viz/v1/sdf": 10}
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = {m.name: m.metadata for m in reader.iter_metadata()}
+        channels = {c.topic: c for c in summary.channels.values()}
+        for topic, name in (("viz/v1/scene", "foxglove.SceneUpdate"), ("viz/v1/sdf", "foxglove.Grid")):
+            ch = channels[topic]
+            schema = summary.schemas[ch.schema_id]
+            assert (schema.name, schema.encoding, ch.message_encoding) == (name, "jsonschema", "json")
+            doc = json.loads(schema.data)
+            assert doc["title"] == name and foxglove_reader_problems(doc) == []
+            messages = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=[topic])]
+            assert len(messages) == 10
+            for m in messages:
+                assert schema_errors(m, doc) == []
+    assert meta[COUNTS_METADATA] == {STATE_KEY: "50", keys.SDF.for_vehicle("v1"): "10"}
+    assert meta["recorder_viz_counts"] == {"viz/v1/scene": "10", "viz/v1/sdf": "10"}
+
+
+def test_raw_channel_schemas_are_readable_by_foxglove(tmp_path):
+    from tests.recorder_helpers import foxglove_reader_problems
+
+    path = tmp_path / "run.mcap"
+    _viz_recording(path)
+    with path.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    for schema in summary.schemas.values():
+        assert foxglove_reader_problems(json.loads(schema.data)) == [], schema.name
+
+
+def test_run_parameters_and_versions():
+    from common.scenario import load_scenario
+    from services.local_planner.core.params import available_contexts
+    from services.recorder.service import git_describe, run_parameters, software_version
+
+    sc = load_scenario("warehouse_aisle")
+    params = run_parameters(sc)
+    profile = json.loads(params["vehicle_profile"])
+    assert profile["name"] == sc.vehicle_profile().name and profile["wheelbase_m"] > 0
+    assert params["mission_context"] == sc.mission.context
+    for context in available_contexts():
+        assert "v_max_mps" in json.loads(params[f"context.{context}"])
+    assert "n_candidates" in json.loads(params["optimizer"])
+    assert all(isinstance(v, str) for v in params.values())
+    assert software_version() == "0.1.0"
+    assert isinstance(git_describe(), str)  # "" outside a checkout, never an error
