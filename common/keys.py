@@ -65,6 +65,7 @@ MISSION_COMMAND = Topic(
 )
 TRAJECTORY = Topic("local_planner", "trajectory", "Trajectory", "local_planner", "10 Hz; at once on e-brake")
 PLANNER_STATUS = Topic("local_planner", "status", "PlannerStatus", "local_planner", "10 Hz")
+PLANNER_CONFIG = Topic("local_planner", "config", "PlannerConfig", "local_planner", "at start; 1 Hz")
 
 TOPICS: tuple[Topic, ...] = (
     STATE,
@@ -80,6 +81,7 @@ TOPICS: tuple[Topic, ...] = (
     MISSION_COMMAND,
     TRAJECTORY,
     PLANNER_STATUS,
+    PLANNER_CONFIG,
 )
 
 

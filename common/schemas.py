@@ -148,6 +148,7 @@ class SdfTile(msgspec.Struct, frozen=True):
     data: bytes
     dtype: Literal["float32"] = "float32"
     state_seq: int = -1  # the VehicleState it was centred on
+    obstacles_seq: int = -1  # the PerceivedObstacles stamped into it (-1: none received yet)
 
 
 class ThreatAssessment(msgspec.Struct, frozen=True):
@@ -158,6 +159,8 @@ class ThreatAssessment(msgspec.Struct, frozen=True):
     emergency: bool = False
     obstacle_id: str = ""
     state_seq: int = -1
+    obstacles_seq: int = -1  # the PerceivedObstacles assessed (-1: none received yet)
+    direction: int = 0  # travel direction the corridor was laid in (+1/-1; 0: not recorded)
 
 
 class EmergencyBrake(msgspec.Struct, frozen=True):
@@ -212,7 +215,8 @@ class MissionState(msgspec.Struct, frozen=True):
 
 
 class InputRefs(msgspec.Struct, frozen=True):
-    """Sequence numbers of the inputs one trajectory was computed from (-1: none)."""
+    """Sequence numbers of the inputs one trajectory was computed from (-1: none),
+    and the two shell decisions no input message carries (replay needs them)."""
 
     state_seq: int = -1
     path_seq: int = -1
@@ -220,6 +224,8 @@ class InputRefs(msgspec.Struct, frozen=True):
     threat_seq: int = -1
     command_seq: int = -1
     ebrake_seq: int = -1
+    unavailable: str = ""  # the staleness decision given to the core: "", "stale_state", "stale_sdf"
+    emergency: bool = False  # the emergency flag given to the core (e-brake key or assessment, even a stale one)
 
 
 class Trajectory(msgspec.Struct, frozen=True):
@@ -237,6 +243,9 @@ class Trajectory(msgspec.Struct, frozen=True):
     source: Literal["optimizer", "stop", "ebrake"]
     reason: str = ""
     inputs: InputRefs = InputRefs()
+    # "cycle": a planning cycle; "ebrake": published by the e-brake callback on a rising edge
+    # (core.emergency_trajectory of the latest state, outside the cycle; the planner state is untouched).
+    origin: Literal["cycle", "ebrake"] = "cycle"
 
 
 class CandidateCosts(msgspec.Struct, frozen=True):
@@ -286,6 +295,17 @@ class PlannerStatus(msgspec.Struct, frozen=True):
     route_id: str = ""  # the route the planner state belongs to
 
 
+class PlannerConfig(msgspec.Struct, frozen=True):
+    """The local planner's configuration, at start and at 1 Hz (late joiners): with it a
+    recording alone is enough to rebuild the planner (`steerstack replay`)."""
+
+    header: Header
+    vehicle_profile: dict[str, float | int | str]  # common.vehicle.VehicleProfile fields, as in its TOML
+    default_context: str  # the mission context until a PlannerCommand names one
+    optimizer_overrides: dict[str, float | int] = {}  # e.g. {"n_candidates": 64} (--candidates)
+    rate_hz: float = 10.0
+
+
 # --- encoding ---------------------------------------------------------------
 
 _encoder = msgspec.json.Encoder()
@@ -325,6 +345,7 @@ MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
         MissionState,
         Trajectory,
         PlannerStatus,
+        PlannerConfig,
     )
 }
 

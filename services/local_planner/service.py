@@ -18,8 +18,6 @@ import threading
 import time
 from dataclasses import dataclass
 
-import numpy as np
-
 from common import keys, logs
 from common.bus import Bus
 from common.clock import Stamper, now_ns
@@ -27,31 +25,25 @@ from common.config import ConfigError
 from common.periodic import PeriodicLoop
 from common.scenario import load_scenario
 from common.schemas import (
-    CandidateCosts,
-    Completion,
     EmergencyBrake,
     GlobalPath,
     InputRefs,
     PlannerCommand,
-    PlannerStatus,
     SdfTile,
     ThreatAssessment,
-    Trajectory,
     VehicleState,
 )
 from common.vehicle import VehicleProfile, load_vehicle
-from services.local_planner.core import (
-    Planner,
-    PlannerInputs,
-    PlannerState,
-    ThreatIn,
-    TileIn,
-    VehicleStateIn,
-    emergency_trajectory,
-    load_params,
-    path_from_lists,
+from services.local_planner.core import PlannerInputs, PlannerState, ThreatIn, emergency_trajectory
+from services.local_planner.wire import (
+    Planners,
+    path_in,
+    state_in,
+    status_msg,
+    threat_in,
+    tile_in,
+    trajectory_msg,
 )
-from services.local_planner.core.planner import PlanOutput, TrajectoryOut
 
 STATE_MAX_AGE_S = 0.2
 SDF_MAX_AGE_S = 0.3
@@ -67,67 +59,13 @@ class Latest:
     received_s: float
 
 
-def state_in(m: VehicleState) -> VehicleStateIn:
-    return VehicleStateIn(m.x, m.y, m.psi, m.v, m.delta)
-
-
-def tile_in(m: SdfTile) -> TileIn:
-    expected = m.rows * m.cols * 4
-    if len(m.data) != expected:
-        raise ValueError(f"SdfTile data has {len(m.data)} bytes, rows*cols*4 = {expected}")
-    data = np.frombuffer(m.data, dtype=np.float32).reshape(m.rows, m.cols)
-    return TileIn(data, m.center_x, m.center_y, m.resolution_m)
-
-
-def path_in(m: GlobalPath):
-    return path_from_lists(m.route_id, m.revision, m.x, m.y, m.psi, m.v_max, m.kappa, m.direction, m.segment_id)
-
-
-def trajectory_msg(stamper: Stamper, traj: TrajectoryOut, cycle_ns: int, refs: InputRefs) -> Trajectory:
-    return Trajectory(
-        header=stamper.header(), cycle_time_ns=cycle_ns, x=traj.x.tolist(), y=traj.y.tolist(),
-        psi=traj.psi.tolist(), v=traj.v.tolist(), delta=traj.delta.tolist(), t=traj.t.tolist(),
-        source=traj.source, reason=traj.reason, inputs=refs,
-    )
-
-
-def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, refs: InputRefs,
-               route_id: str = "") -> PlannerStatus:
-    d = out.diagnostics
-    cands = None
-    if d.candidates is not None:
-        c = d.candidates.costs
-        cands = CandidateCosts(
-            goal=c.goal.tolist(), heading=c.heading.tolist(), path=c.path.tolist(), obs=c.obs.tolist(),
-            total=[float(t) if np.isfinite(t) else -1.0 for t in c.total], feasible=c.feasible.tolist(),
-            steer_rate=d.candidates.rates.tolist(),
-        )
-    comp = None
-    if d.completion is not None:
-        r = d.completion
-        comp = Completion(*(float(a) for a in (r.score, r.rule_stopped_near, r.rule_passed_goal, r.rule_very_near,
-                                               r.near_goal, r.very_near_goal, r.stopped, r.high_progress)),
-                          bool(r.passed_goal), bool(r.completed))
-    return PlannerStatus(
-        header=stamper.header(), cycle_time_ns=cycle_ns, active=active, reason=out.trajectory.reason,
-        source=out.trajectory.source, stage_ns=list(d.stage_ns), chosen=d.chosen, n_feasible=d.n_feasible,
-        candidates=cands, completion=comp, progress=float(d.progress), pointer=int(d.pointer),
-        lateral_deviation_m=float(d.lateral_deviation_m), lookahead_m=float(d.lookahead_m), d_eff_m=float(d.d_eff_m),
-        zone=d.zone, v_target_mps=float(d.v_target_mps), direction=int(d.direction),
-        sigma=float(d.candidates.costs.sigma) if d.candidates is not None else 0.0, inputs=refs, route_id=route_id,
-    )
-
-
 class VehicleChannel:
     """Inputs, planner state and publishers of one vehicle."""
 
     def __init__(self, bus: Bus, vehicle: str, profile: VehicleProfile, context: str, overrides: dict, log) -> None:
         self.vehicle = vehicle
-        self.profile = profile
-        self.overrides = overrides
         self.log = log
-        self.planners: dict[str, Planner] = {}
-        self.default_context = context
+        self.planners = Planners(profile, context, overrides)
         self.state_planner = PlannerState()
         self.latest: dict[str, Latest | None] = dict(state=None, path=None, sdf=None, threat=None, command=None)
         self.ebrake: Latest | None = None
@@ -136,24 +74,21 @@ class VehicleChannel:
         self.stamp_status = Stamper(vehicle)
         self.pub_traj = bus.publisher(keys.TRAJECTORY.for_vehicle(vehicle), express=True)
         self.pub_status = bus.publisher(keys.PLANNER_STATUS.for_vehicle(vehicle))
+        self.stamp_config = Stamper(vehicle)
+        self.pub_config = bus.publisher(keys.PLANNER_CONFIG.for_vehicle(vehicle), control_loop=False)
         self._last_reason: str | None = None  # for one log line per change
         self._traj_lock = threading.Lock()  # serializes the two trajectory publishers, never held while planning
-        self.planner_for(context)
         sub = lambda topic, typ, name, conv: bus.subscribe(  # noqa: E731
             topic.for_vehicle(vehicle), typ, lambda m: self._store(name, m, conv))
         sub(keys.STATE, VehicleState, "state", state_in)
         sub(keys.PATH, GlobalPath, "path", path_in)
         sub(keys.SDF, SdfTile, "sdf", tile_in)
-        sub(keys.THREAT, ThreatAssessment, "threat", lambda m: ThreatIn(m.severity, m.danger, m.forward_distance_m))
+        sub(keys.THREAT, ThreatAssessment, "threat", threat_in)
         sub(keys.PLANNER_COMMAND, PlannerCommand, "command", lambda m: m)
         bus.subscribe(keys.EBRAKE.for_vehicle(vehicle), EmergencyBrake, self._on_ebrake)
 
-    def planner_for(self, context: str) -> Planner:
-        planner = self.planners.get(context)
-        if planner is None:
-            params = load_params(self.profile, context, optimizer_overrides=self.overrides)
-            planner = self.planners[context] = Planner(params)
-        return planner
+    def publish_config(self, rate_hz: float) -> None:
+        self.pub_config.put(self.planners.config_msg(self.stamp_config, rate_hz))
 
     def _store(self, name: str, msg, conv) -> None:
         if msg.header.vehicle != self.vehicle:
@@ -179,10 +114,11 @@ class VehicleChannel:
         if not rising:
             return
         st = self.latest["state"]
-        traj = emergency_trajectory(st.core if st else None, self.planner_for(self.default_context).params)
-        refs = InputRefs(state_seq=st.msg.header.seq if st else -1, ebrake_seq=msg.header.seq)
+        params = self.planners.get(self.planners.default_context).params
+        traj = emergency_trajectory(st.core if st else None, params)
+        refs = InputRefs(state_seq=st.msg.header.seq if st else -1, ebrake_seq=msg.header.seq, emergency=True)
         with self._traj_lock:
-            self.pub_traj.put(trajectory_msg(self.stamp_traj, traj, now_ns(), refs))
+            self.pub_traj.put(trajectory_msg(self.stamp_traj, traj, now_ns(), refs, origin="ebrake"))
         self.log.warning("emergency_brake", reason=msg.reason, forward_distance_m=msg.forward_distance_m)
 
     # -- one planning cycle (loop thread) ----------------------------------
@@ -191,13 +127,9 @@ class VehicleChannel:
         cycle_ns = now_ns()
         snap = dict(self.latest)
         st, path, sdf, threat, cmd = (snap[k] for k in ("state", "path", "sdf", "threat", "command"))
-        active = cmd is not None and cmd.msg.active
-        context = cmd.msg.context if cmd is not None else self.default_context
-        try:
-            planner = self.planner_for(context)
-        except ConfigError as exc:
-            self.log.error("unknown_context", context=context, error=str(exc))
-            planner, active = self.planner_for(self.default_context), False
+        planner, active, error = self.planners.for_command(cmd.msg if cmd else None)
+        if error is not None:
+            self.log.error("unknown_context", context=cmd.msg.context, error=str(error))
         unavailable = ""
         if st is not None and now - st.received_s > STATE_MAX_AGE_S:
             unavailable = "stale_state"
@@ -215,6 +147,7 @@ class VehicleChannel:
             state_seq=st.msg.header.seq if st else -1, path_seq=path.msg.header.seq if path else -1,
             sdf_seq=sdf.msg.header.seq if sdf else -1, threat_seq=threat.msg.header.seq if threat else -1,
             command_seq=cmd.msg.header.seq if cmd else -1, ebrake_seq=eb.msg.header.seq if eb else -1,
+            unavailable=unavailable, emergency=emergency,
         )
         out, self.state_planner = planner.step(self.state_planner, inputs, cycle_ns)
         with self._traj_lock:
@@ -231,13 +164,22 @@ class LocalPlannerService:
     def __init__(self, channels: list[VehicleChannel], rate_hz: float, log) -> None:
         self.channels = channels
         self.log = log
+        self.rate_hz = rate_hz
         self._loop = PeriodicLoop("planning-loop", 1.0 / rate_hz, self._tick, log)
+        # The configuration at start and at 1 Hz, so a recorder that joins late still gets it (replay).
+        self._config_loop = PeriodicLoop("config-loop", 1.0, self._publish_config, log)
 
     def start(self) -> None:
+        self._config_loop.start()
         self._loop.start()
 
     def stop(self) -> None:
         self._loop.stop()
+        self._config_loop.stop()
+
+    def _publish_config(self, _i: int) -> None:
+        for ch in self.channels:
+            ch.publish_config(self.rate_hz)
 
     def _tick(self, _i: int) -> None:
         for ch in self.channels:  # one vehicle's failure must not starve the others

@@ -45,6 +45,7 @@ class VehicleThreat:
         self.state: VehicleState | None = None
         self.state_rx = 0.0  # time.monotonic() at receipt
         self.obstacles: list[Obstacle] = []
+        self.obstacles_seq = -1  # header.seq of the PerceivedObstacles held (replay names it)
         self.stale = False
         self.last: Assessment | None = None  # the latest assessment (e-brake heartbeat text)
         self.sdf_pub = bus.publisher(keys.SDF.for_vehicle(vehicle))
@@ -67,7 +68,7 @@ class VehicleThreat:
 
     def on_obstacles(self, msg: PerceivedObstacles) -> None:
         with self.lock:
-            self.obstacles = list(msg.obstacles)
+            self.obstacles, self.obstacles_seq = list(msg.obstacles), msg.header.seq
             state, fresh = self._fresh_state()
             if state is not None and fresh:
                 self._assess(state, self.obstacles, now_ns())
@@ -76,7 +77,7 @@ class VehicleThreat:
     def cycle(self) -> None:
         with self.lock:
             state, fresh = self._fresh_state()
-            obstacles = self.obstacles
+            obstacles, obstacles_seq = self.obstacles, self.obstacles_seq
             if state is not None and not fresh:
                 self._heartbeat(now_ns())
         if state is None:
@@ -90,18 +91,20 @@ class VehicleThreat:
         tile = self.core.tile(state, obstacles)
         with self.lock:
             result, sent = self._assess(state, obstacles, stamp)
+            direction = self.tstate.direction  # the corridor's, before another assessment can change it
             if not sent:
                 self._heartbeat(stamp)
         spec = self.core.spec
         self.sdf_pub.put(SdfTile(
             header=self.sdf_stamp.header(stamp), center_x=state.x, center_y=state.y,
             resolution_m=spec.resolution_m, rows=spec.rows, cols=spec.cols,
-            data=tile.tobytes(), state_seq=state.header.seq,
+            data=tile.tobytes(), state_seq=state.header.seq, obstacles_seq=obstacles_seq,
         ))
         self.threat_pub.put(ThreatAssessment(
             header=self.threat_stamp.header(stamp), severity=result.severity, danger=result.danger,
             forward_distance_m=result.forward_distance_m, emergency=result.emergency,
-            obstacle_id=result.obstacle_id, state_seq=state.header.seq,
+            obstacle_id=result.obstacle_id, state_seq=state.header.seq, obstacles_seq=obstacles_seq,
+            direction=direction,
         ))
 
     # -- helpers (caller holds self.lock) --------------------------------------

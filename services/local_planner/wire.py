@@ -1,0 +1,133 @@
+"""The shell's message handling without Zenoh: wire -> core inputs, core outputs -> wire,
+and one planner per mission context.
+
+The shell (service.py) and replay (services/recorder/replay_planner.py) both
+use these, so a replay rebuilds a cycle's inputs exactly as the shell did.
+"""
+
+from __future__ import annotations
+
+import msgspec
+import numpy as np
+
+from common.clock import Stamper
+from common.config import ConfigError
+from common.schemas import (
+    CandidateCosts,
+    Completion,
+    GlobalPath,
+    InputRefs,
+    PlannerCommand,
+    PlannerConfig,
+    PlannerStatus,
+    SdfTile,
+    ThreatAssessment,
+    Trajectory,
+    VehicleState,
+)
+from common.vehicle import VehicleProfile
+from services.local_planner.core import (
+    Planner,
+    ThreatIn,
+    TileIn,
+    VehicleStateIn,
+    load_params,
+    path_from_lists,
+)
+from services.local_planner.core.planner import PlanOutput, TrajectoryOut
+
+
+def state_in(m: VehicleState) -> VehicleStateIn:
+    return VehicleStateIn(m.x, m.y, m.psi, m.v, m.delta)
+
+
+def tile_in(m: SdfTile) -> TileIn:
+    expected = m.rows * m.cols * 4
+    if len(m.data) != expected:
+        raise ValueError(f"SdfTile data has {len(m.data)} bytes, rows*cols*4 = {expected}")
+    data = np.frombuffer(m.data, dtype=np.float32).reshape(m.rows, m.cols)
+    return TileIn(data, m.center_x, m.center_y, m.resolution_m)
+
+
+def path_in(m: GlobalPath):
+    return path_from_lists(m.route_id, m.revision, m.x, m.y, m.psi, m.v_max, m.kappa, m.direction, m.segment_id)
+
+
+def threat_in(m: ThreatAssessment) -> ThreatIn:
+    return ThreatIn(m.severity, m.danger, m.forward_distance_m)
+
+
+def trajectory_msg(stamper: Stamper, traj: TrajectoryOut, cycle_ns: int, refs: InputRefs,
+                   origin: str = "cycle") -> Trajectory:
+    return Trajectory(
+        header=stamper.header(), cycle_time_ns=cycle_ns, x=traj.x.tolist(), y=traj.y.tolist(),
+        psi=traj.psi.tolist(), v=traj.v.tolist(), delta=traj.delta.tolist(), t=traj.t.tolist(),
+        source=traj.source, reason=traj.reason, inputs=refs, origin=origin,
+    )
+
+
+def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, refs: InputRefs,
+               route_id: str = "") -> PlannerStatus:
+    d = out.diagnostics
+    cands = None
+    if d.candidates is not None:
+        c = d.candidates.costs
+        cands = CandidateCosts(
+            goal=c.goal.tolist(), heading=c.heading.tolist(), path=c.path.tolist(), obs=c.obs.tolist(),
+            total=[float(t) if np.isfinite(t) else -1.0 for t in c.total], feasible=c.feasible.tolist(),
+            steer_rate=d.candidates.rates.tolist(),
+        )
+    comp = None
+    if d.completion is not None:
+        r = d.completion
+        comp = Completion(*(float(a) for a in (r.score, r.rule_stopped_near, r.rule_passed_goal, r.rule_very_near,
+                                               r.near_goal, r.very_near_goal, r.stopped, r.high_progress)),
+                          bool(r.passed_goal), bool(r.completed))
+    return PlannerStatus(
+        header=stamper.header(), cycle_time_ns=cycle_ns, active=active, reason=out.trajectory.reason,
+        source=out.trajectory.source, stage_ns=list(d.stage_ns), chosen=d.chosen, n_feasible=d.n_feasible,
+        candidates=cands, completion=comp, progress=float(d.progress), pointer=int(d.pointer),
+        lateral_deviation_m=float(d.lateral_deviation_m), lookahead_m=float(d.lookahead_m), d_eff_m=float(d.d_eff_m),
+        zone=d.zone, v_target_mps=float(d.v_target_mps), direction=int(d.direction),
+        sigma=float(d.candidates.costs.sigma) if d.candidates is not None else 0.0, inputs=refs, route_id=route_id,
+    )
+
+
+class Planners:
+    """One Planner per mission context, built on first use; the PlannerCommand picks one."""
+
+    def __init__(self, profile: VehicleProfile, default_context: str, overrides: dict) -> None:
+        self.profile = profile
+        self.default_context = default_context
+        self.overrides = overrides
+        self._by_context: dict[str, Planner] = {}
+        self.get(default_context)  # a bad default context fails at start
+
+    def get(self, context: str) -> Planner:
+        planner = self._by_context.get(context)
+        if planner is None:
+            params = load_params(self.profile, context, optimizer_overrides=self.overrides)
+            planner = self._by_context[context] = Planner(params)
+        return planner
+
+    def for_command(self, cmd: PlannerCommand | None) -> tuple[Planner, bool, ConfigError | None]:
+        """(planner, active, error): an unknown context plans inactive with the default context."""
+        active = cmd is not None and cmd.active
+        try:
+            return self.get(cmd.context if cmd is not None else self.default_context), active, None
+        except ConfigError as exc:
+            return self.get(self.default_context), False, exc
+
+    def config_msg(self, stamper: Stamper, rate_hz: float) -> PlannerConfig:
+        return PlannerConfig(header=stamper.header(), vehicle_profile=msgspec.structs.asdict(self.profile),
+                             default_context=self.default_context, optimizer_overrides=dict(self.overrides),
+                             rate_hz=rate_hz)
+
+    @classmethod
+    def from_config(cls, cfg: PlannerConfig) -> "Planners":
+        """The planners a recorded configuration describes (raises ConfigError on a bad one)."""
+        try:
+            profile = msgspec.convert(cfg.vehicle_profile, VehicleProfile)
+        except (msgspec.ValidationError, ValueError) as exc:
+            raise ConfigError(f"PlannerConfig.vehicle_profile: {exc}") from exc
+        return cls(profile, cfg.default_context, dict(cfg.optimizer_overrides))

@@ -1,0 +1,165 @@
+"""Recompute a recording's local planner outputs from the inputs they name.
+
+Per vehicle, the recorded Trajectory messages are walked in publish order
+(header.seq; a seq that repeats is a restarted planner, which gets fresh
+planners and a fresh PlannerState). A cycle trajectory (origin
+"cycle") names its inputs in `inputs`; they are converted with the shell's own
+functions (services/local_planner/wire.py), the planner is picked from the
+named PlannerCommand as the shell picks it, `unavailable` and `emergency` are
+the shell's recorded decisions, and one fresh `PlannerState` is stepped
+through all cycles in order. An e-brake callback trajectory (origin "ebrake")
+is `emergency_trajectory` of the named state and does not touch the planner
+state. The PlannerStatus of the same cycle (same cycle_time_ns) is
+recomputed too. The planner configuration comes from the recorded
+PlannerConfig (local_planner/config) in effect when the trajectory was logged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import msgspec
+
+from common import keys
+from common.clock import Stamper
+from common.config import ConfigError
+from common.schemas import PlannerConfig, PlannerStatus, Trajectory
+from services.local_planner.core import PlannerInputs, PlannerState, ThreatIn, emergency_trajectory
+from services.local_planner.wire import Planners, path_in, state_in, status_msg, threat_in, tile_in, trajectory_msg
+from services.recorder.readback import RecordedMessage
+from services.recorder.replay_compare import Difference, first_difference
+from services.recorder.replay_index import MissingInput, RecordingIndex
+
+REORDER_WINDOW = 50  # trajectories: how far out of log order one may arrive
+TRAJECTORY_FIELDS = ("x", "y", "psi", "v", "delta", "t", "source", "reason")
+# Everything the core decides; stage_ns is wall time, header/cycle time/inputs are what was given.
+STATUS_FIELDS = tuple(f for f in PlannerStatus.__struct_fields__
+                      if f not in ("header", "cycle_time_ns", "stage_ns", "inputs"))
+
+
+@dataclass(frozen=True)
+class Check:
+    """One recomputed output against its recording."""
+
+    vehicle: str
+    kind: str  # "trajectory" | "status" | "sdf" | "assessment"
+    cycle: int  # index of the output among the vehicle's outputs of this kind (0-based)
+    seq: int  # header.seq of the recorded output
+    difference: Difference | None = None
+    log_ns: int = 0  # when the recorded output was logged
+
+
+def publish_order(trajectories: list[RecordedMessage]) -> list[list[RecordedMessage]]:
+    """Trajectories (log order) by planner run, each in seq order. A seq seen before in the
+    run, or far behind its latest, is a restarted planner; slightly out of order is the network."""
+    runs: list[list[RecordedMessage]] = []
+    seen: set[int] = set()
+    for m in trajectories:
+        seq = m.message.header.seq
+        if not runs or seq in seen or seq < max(seen) - REORDER_WINDOW:
+            runs.append([])
+            seen = set()
+        runs[-1].append(m)
+        seen.add(seq)
+    return [sorted(run, key=lambda m: m.message.header.seq) for run in runs]
+
+
+class PlannerReplay:
+    """One vehicle's local planner, replayed over a recording."""
+
+    def __init__(self, index: RecordingIndex, vehicle: str) -> None:
+        self.index = index
+        self.vehicle = vehicle
+        self.configs = index.messages(keys.PLANNER_CONFIG, vehicle)
+        self.statuses = {m.message.cycle_time_ns: m for m in index.messages(keys.PLANNER_STATUS, vehicle)}
+        self._stamper = Stamper(vehicle)  # recomputed headers are never compared
+
+    def config_at(self, log_ns: int) -> PlannerConfig:
+        """The configuration in effect: the latest logged before, else the first (a late recorder)."""
+        if not self.configs:
+            raise MissingInput(f"no PlannerConfig on {keys.PLANNER_CONFIG.for_vehicle(self.vehicle)}: "
+                               "recorded by a local planner that did not publish its configuration")
+        earlier = [m for m in self.configs if m.log_time_ns <= log_ns]
+        return (earlier[-1] if earlier else self.configs[0]).message
+
+    def checks(self) -> Iterator[Check]:
+        """Every recomputed trajectory and status in order; raises MissingInput and stops there."""
+        cycle = status_cycle = 0
+        for run in publish_order(self.index.messages(keys.TRAJECTORY, self.vehicle)):
+            planners: Planners | None = None
+            config: PlannerConfig | None = None
+            pstate = PlannerState()
+            path_cache = None  # (route_id, revision, PathIn): the shell keeps the first conversion
+            expected_seq = run[0].message.header.seq
+            for rec in run:
+                traj: Trajectory = rec.message
+                where = f"trajectory cycle {cycle} (Trajectory seq {traj.header.seq})"
+                if traj.header.seq != expected_seq:
+                    raise MissingInput(f"before {where}: Trajectory seq {expected_seq} on {rec.key} is not in the "
+                                       "recording, so the planner state after it is unknown")
+                expected_seq += 1
+                try:
+                    cfg = self.config_at(rec.log_time_ns)
+                    if config is None or msgspec.structs.replace(cfg, header=config.header) != config:
+                        planners, config = self._planners(cfg), cfg
+                    if traj.origin == "ebrake":
+                        recomputed, status = self._ebrake(rec, planners), None
+                    else:
+                        recomputed, status, pstate, path_cache = self._cycle(rec, planners, pstate, path_cache)
+                except MissingInput as exc:
+                    raise MissingInput(f"{where}: {exc}") from None
+                yield Check(self.vehicle, "trajectory", cycle, traj.header.seq,
+                            first_difference(traj, recomputed, TRAJECTORY_FIELDS), rec.log_time_ns)
+                recorded_status = self.statuses.get(traj.cycle_time_ns) if status is not None else None
+                if recorded_status is not None and recorded_status.message.inputs == traj.inputs:
+                    yield Check(self.vehicle, "status", status_cycle, recorded_status.message.header.seq,
+                                first_difference(recorded_status.message, status, STATUS_FIELDS),
+                                recorded_status.log_time_ns)
+                    status_cycle += 1
+                cycle += 1
+
+    @staticmethod
+    def _planners(cfg: PlannerConfig) -> Planners:
+        try:
+            return Planners.from_config(cfg)
+        except ConfigError as exc:
+            raise MissingInput(f"the recorded PlannerConfig seq {cfg.header.seq} is unusable: {exc}") from exc
+
+    def _input(self, topic: keys.Topic, seq: int, rec: RecordedMessage):
+        return self.index.get(topic, self.vehicle, seq, rec.log_time_ns).message
+
+    def _named_ebrake(self, rec: RecordedMessage) -> None:
+        """The e-brake message must be recorded too; the flag the core got is refs.emergency."""
+        if rec.message.inputs.ebrake_seq >= 0:
+            self._input(keys.EBRAKE, rec.message.inputs.ebrake_seq, rec)
+
+    def _ebrake(self, rec: RecordedMessage, planners: Planners) -> Trajectory:
+        traj: Trajectory = rec.message
+        refs = traj.inputs
+        self._named_ebrake(rec)
+        state = state_in(self._input(keys.STATE, refs.state_seq, rec)) if refs.state_seq >= 0 else None
+        out = emergency_trajectory(state, planners.get(planners.default_context).params)
+        return trajectory_msg(self._stamper, out, traj.cycle_time_ns, refs, origin="ebrake")
+
+    def _cycle(self, rec: RecordedMessage, planners: Planners, pstate: PlannerState, path_cache):
+        traj: Trajectory = rec.message
+        refs = traj.inputs
+        self._named_ebrake(rec)
+        state = state_in(self._input(keys.STATE, refs.state_seq, rec)) if refs.state_seq >= 0 else None
+        path = None
+        if refs.path_seq >= 0:
+            msg = self._input(keys.PATH, refs.path_seq, rec)
+            if path_cache is None or path_cache[:2] != (msg.route_id, msg.revision):
+                path_cache = (msg.route_id, msg.revision, path_in(msg))
+            path = path_cache[2]
+        tile = tile_in(self._input(keys.SDF, refs.sdf_seq, rec)) if refs.sdf_seq >= 0 else None
+        threat = threat_in(self._input(keys.THREAT, refs.threat_seq, rec)) if refs.threat_seq >= 0 else ThreatIn()
+        cmd = self._input(keys.PLANNER_COMMAND, refs.command_seq, rec) if refs.command_seq >= 0 else None
+        planner, active, _ = planners.for_command(cmd)
+        inputs = PlannerInputs(state=state, path=path, tile=tile, threat=threat, active=active,
+                               emergency=refs.emergency, unavailable=refs.unavailable)
+        out, pstate = planner.step(pstate, inputs, traj.cycle_time_ns)
+        recomputed = trajectory_msg(self._stamper, out.trajectory, traj.cycle_time_ns, refs)
+        status = status_msg(self._stamper, out, traj.cycle_time_ns, active, refs, pstate.route_id)
+        return recomputed, status, pstate, path_cache
