@@ -42,7 +42,8 @@ def run_demo(scenario: str, recordings: Path) -> tuple[int, Path]:
 def messages(mcap: Path) -> dict[str, list]:
     by_key: dict[str, list] = {}
     for m in read_messages(mcap):
-        assert not isinstance(m.message, bytes) or "/alive/" in m.key, f"{m.key} did not decode against {m.schema_name}"
+        if m.key.startswith("fleet/") and "/alive/" not in m.key:  # the wire; viz/* are Foxglove JSON
+            assert not isinstance(m.message, bytes), f"{m.key} did not decode against {m.schema_name}"
         by_key.setdefault(m.key, []).append(m)
     return by_key
 
@@ -56,6 +57,7 @@ def test_scenario_completes_without_collision(scenario, tmp_path):
     assert not any(t.collision for t in truth), "ground truth saw a collision"
     missing = EVERY_TOPIC - set(by_key)
     assert not missing, f"topics never recorded: {sorted(missing)}"
+    assert {f"viz/{VEHICLE}/scene", f"viz/{VEHICLE}/sdf"} <= set(by_key), "no Foxglove visualization topics"
     if scenario == "construction_pedestrian":
         assert keys.EBRAKE.for_vehicle(VEHICLE) in by_key
         ebrakes = [m.message for m in by_key[keys.EBRAKE.for_vehicle(VEHICLE)]]

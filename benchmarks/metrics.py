@@ -1,0 +1,145 @@
+"""A closed-loop run's figures, from its trace (ground truth, events, timings).
+
+`measure(trace, scenario)` -> `RunMetrics`. Definitions:
+
+- outcome: `collision` if the true footprint ever touched an obstacle, else
+  `completed` / `failed` (the mission manager's final state), else `timeout`;
+- time_s: sim time at which the mission ended (or the time limit);
+- path deviation: each truth sample (50 Hz) while a route was being driven,
+  to the nearest segment of that route's dense global path;
+- final errors: where the vehicle came to rest (after the mission ended),
+  against the last point of the route last driven (position, body heading);
+- false_completion: completion was declared while the true rear axle was
+  farther from the goal than the context's `near_goal_zero_m` or moving
+  faster than its `stopped_zero_mps` (the fuzzy sets' "not at all" edges);
+- overshoot_m: the farthest the vehicle got past the goal along the goal's
+  heading, once it had come within `near_goal_zero_m` of it;
+- terminal_steer_reversals: sign changes of the true steering angle (beyond
+  a deadband) over the last `TERMINAL_WINDOW_M` of travel (oscillation at the goal);
+- planner cycle: wall time of the local planner's active cycles (this machine).
+"""
+
+from __future__ import annotations
+
+import math
+
+import msgspec
+import numpy as np
+
+from benchmarks.closed_loop import RunTrace
+from common.scenario import Scenario
+from deploy.plot import path_deviation_m
+from services.local_planner.core import load_params
+
+TERMINAL_WINDOW_M = 3.0
+STEER_DEADBAND_RAD = 0.02
+
+
+class RunMetrics(msgspec.Struct, frozen=True):
+    scenario: str
+    planner: str
+    seed: int
+    outcome: str  # completed | failed | timeout | collision
+    time_s: float
+    collisions: int
+    min_clearance_m: float
+    rms_path_deviation_m: float | None  # None: no route was ever driven
+    max_path_deviation_m: float | None
+    final_position_error_m: float | None  # None: no route (the plan failed)
+    final_heading_error_rad: float | None
+    false_completion: bool
+    ebrake_events: int
+    planner_cycle_p99_ms: float
+    planner_cycle_p50_ms: float
+    overshoot_m: float | None
+    terminal_steer_reversals: int
+    distance_m: float
+    reason: str  # the mission manager's last reason
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float
+
+
+def wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def outcome_of(trace: RunTrace) -> str:
+    if trace.collisions > 0:
+        return "collision"
+    return {"COMPLETED": "completed", "FAILED": "failed"}.get(trace.mission_state, "timeout")
+
+
+def deviations(trace: RunTrace) -> np.ndarray:
+    """Distance of each driven truth sample to the route it was driving (all routes, in order)."""
+    ids = np.asarray(trace.route_id)
+    x, y = np.asarray(trace.x), np.asarray(trace.y)
+    out = []
+    for route_id, path in trace.paths.items():
+        mask = ids == route_id
+        if mask.any():
+            out.append(path_deviation_m(x[mask], y[mask], np.asarray(path.x), np.asarray(path.y)))
+    return np.concatenate(out) if out else np.empty(0)
+
+
+def steer_reversals(delta: np.ndarray, deadband: float = STEER_DEADBAND_RAD) -> int:
+    """Sign changes of delta, counting only excursions beyond +-deadband."""
+    signs = np.sign(delta[np.abs(delta) > deadband])
+    return int(np.count_nonzero(signs[1:] != signs[:-1])) if signs.size > 1 else 0
+
+
+def measure(trace: RunTrace, scenario: Scenario) -> RunMetrics:
+    ctx = load_params(scenario.vehicle_profile(), scenario.mission.context).context
+    x, y, v = np.asarray(trace.x), np.asarray(trace.y), np.asarray(trace.v)
+    dev = deviations(trace)
+    path = trace.paths.get(trace.final_route_id)
+    goal = None
+    if path is not None:
+        goal = (path.x[-1], path.y[-1], path.psi[-1])
+
+    pos_err = head_err = overshoot = None
+    if goal is not None and x.size:
+        gx, gy, gpsi = goal
+        pos_err = math.hypot(x[-1] - gx, y[-1] - gy)
+        head_err = abs(wrap(trace.psi[-1] - gpsi))
+        dist = np.hypot(x - gx, y - gy)
+        near = np.nonzero(dist <= ctx.near_goal_zero_m)[0]
+        if near.size:
+            i0 = near[0]
+            along = (x[i0:] - gx) * math.cos(gpsi) + (y[i0:] - gy) * math.sin(gpsi)
+            overshoot = max(0.0, float(along.max()))
+
+    false_completion = False
+    if trace.completion_sample is not None and goal is not None:
+        i = trace.completion_sample
+        far = math.hypot(x[i] - goal[0], y[i] - goal[1]) > ctx.near_goal_zero_m
+        false_completion = bool(far or abs(v[i]) > ctx.stopped_zero_mps)
+
+    step = np.hypot(np.diff(x), np.diff(y)) if x.size > 1 else np.empty(0)
+    travelled = np.concatenate([[0.0], np.cumsum(step)]) if x.size else np.empty(0)
+    terminal = travelled >= travelled[-1] - TERMINAL_WINDOW_M if x.size else np.zeros(0, bool)
+    cycles_ms = np.asarray(trace.planner_cycle_ns, dtype=float) / 1e6
+    return RunMetrics(
+        scenario=trace.scenario,
+        planner=trace.planner,
+        seed=trace.seed,
+        outcome=outcome_of(trace),
+        time_s=round(trace.end_s, 3),
+        collisions=trace.collisions,
+        min_clearance_m=float(min(trace.clearance_m)) if trace.clearance_m else math.nan,
+        rms_path_deviation_m=float(np.sqrt(np.mean(dev**2))) if dev.size else None,
+        max_path_deviation_m=float(dev.max()) if dev.size else None,
+        final_position_error_m=pos_err,
+        final_heading_error_rad=head_err,
+        false_completion=false_completion,
+        ebrake_events=trace.ebrake_events,
+        planner_cycle_p99_ms=float(np.percentile(cycles_ms, 99)) if cycles_ms.size else 0.0,
+        planner_cycle_p50_ms=float(np.percentile(cycles_ms, 50)) if cycles_ms.size else 0.0,
+        overshoot_m=overshoot,
+        terminal_steer_reversals=steer_reversals(np.asarray(trace.delta)[terminal]) if x.size else 0,
+        distance_m=float(travelled[-1]) if x.size else 0.0,
+        reason=trace.mission_reason,
+        sim_time_s=round(trace.sim_s, 3),
+        wall_time_s=trace.wall_s,
+        real_time_factor=trace.sim_s / trace.wall_s if trace.wall_s > 0 else math.inf,
+    )
