@@ -166,17 +166,29 @@ def test_approaching_obstacle_raises_severity():
     assert coming.severity > still.severity
 
 
-def test_static_wall_sets_danger_but_not_emergency_by_default():
+def test_static_wall_is_no_threat_by_default():
     wall = Polygon(points=[(8.05, -5.0), (9.0, -5.0), (9.0, 5.0), (8.05, 5.0)])
     world = World(bounds=(-20.0, -20.0, 20.0, 20.0), polygons=[wall])
     result, _ = core(world).assess(ThreatState(), state(v=1.0), [], 0)
+    assert not result.danger and result.severity == 0.0 and result.forward_distance_m is None
+
+
+def test_static_emergency_needs_static_threats():
+    with pytest.raises(ValueError, match="static_threats"):
+        ThreatParams(static_emergency=True)
+
+
+def test_static_wall_sets_danger_but_not_emergency_with_static_threats():
+    wall = Polygon(points=[(8.05, -5.0), (9.0, -5.0), (9.0, 5.0), (8.05, 5.0)])
+    world = World(bounds=(-20.0, -20.0, 20.0, 20.0), polygons=[wall])
+    result, _ = core(world, static_threats=True).assess(ThreatState(), state(v=1.0), [], 0)
     # Wall cells start at x = 8.0; bumper at 2.5; conservative by up to half a cell (0.1 m).
     assert result.danger and result.obstacle_id == "static_map"
     assert 5.3 <= result.forward_distance_m <= 5.5
     near_wall = Polygon(points=[(3.05, -5.0), (4.0, -5.0), (4.0, 5.0), (3.05, 5.0)])  # gap ~0.5 m
     near = World(bounds=(-20.0, -20.0, 20.0, 20.0), polygons=[near_wall])
-    assert not core(near).assess(ThreatState(), state(v=1.0), [], 0)[0].emergency
-    assert core(near, static_emergency=True).assess(ThreatState(), state(v=1.0), [], 0)[0].emergency
+    assert not core(near, static_threats=True).assess(ThreatState(), state(v=1.0), [], 0)[0].emergency
+    assert core(near, static_threats=True, static_emergency=True).assess(ThreatState(), state(v=1.0), [], 0)[0].emergency
 
 
 def test_params_cross_check():

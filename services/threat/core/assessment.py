@@ -18,7 +18,7 @@ has been clear for release_clear_s (EmergencyLatch).
 
 Dynamic obstacles are tested at their perceived position and where their
 velocity puts them after prediction_s; the nearer of the two counts.
-Static map obstacles come from sampling the corridor on a half-cell grid
+Static map obstacles (with params.static_threats) come from sampling the corridor on a half-cell grid
 against the static raster; their gap is conservative by up to half a cell.
 """
 

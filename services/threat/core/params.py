@@ -45,7 +45,12 @@ class ThreatParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     ttc_horizon_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 4.0
     # Dynamic obstacles are also tested where they will be after this long.
     prediction_s: Annotated[float, Meta(ge=0.0, le=5.0)] = 0.5
-    # Static map obstacles raise `danger` and severity; this makes them raise the emergency too.
+    # Static map obstacles raise `danger` and severity too. Off by default: the planner's
+    # full-footprint SDF sweep already gates every candidate on them, and the paper's
+    # obstacle threats are the perceived ones (section I, inputs table); a straight
+    # corridor against a slalom's shelf ends stopped the AMR in front of every turn.
+    static_threats: bool = False
+    # With static_threats: static map obstacles raise the emergency too.
     static_emergency: bool = False
     # Below this |v| the travel direction is the last one seen (v = 0 has no sign).
     stationary_speed_mps: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.05
@@ -55,6 +60,8 @@ class ThreatParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     rate_hz: Annotated[float, Meta(gt=0.0, le=100.0)] = 10.0
 
     def __post_init__(self) -> None:
+        if self.static_emergency and not self.static_threats:
+            raise ValueError("static_emergency=true needs static_threats=true")
         if self.danger_range_m > self.corridor_range_m:
             raise ValueError(
                 f"danger_range_m={self.danger_range_m} must be <= corridor_range_m={self.corridor_range_m}"

@@ -71,8 +71,9 @@ class ThreatCore:
             direction = 1 if state.v > 0 else -1
         corridor = self.corridor(state, direction)
         findings = dynamic_findings(corridor, state.v, obstacles, self.params)
-        wall = static_finding(corridor, state.v, self.static)
-        if wall is not None:
-            findings.append(wall)
+        if self.params.static_threats:
+            wall = static_finding(corridor, state.v, self.static)
+            if wall is not None:
+                findings.append(wall)
         result, latch = evaluate(findings, state.v, self.vehicle, self.params, tstate.latch, now_ns)
         return result, ThreatState(latch=latch, direction=direction)
