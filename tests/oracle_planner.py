@@ -22,7 +22,8 @@ class Rollout:
     y: list[float]
     psi: list[float]
     delta: list[float]
-    sum_e: float  # IV-E: sum over k = 0..N of |p_k - r_k|
+    sum_e: float  # IV-E: sum over k = 0..N_ref of |p_k - r_k|
+    n_compared: int  # N_ref + 1: the points that had a reference point
 
 
 def rollout(x0: float, y0: float, psi0: float, delta0: float, rate: float, v: list[float], n_steps: int,
@@ -31,6 +32,7 @@ def rollout(x0: float, y0: float, psi0: float, delta0: float, rate: float, v: li
     xs, ys, psis, deltas = [x0], [y0], [psi0], [delta0]
     x, y, psi, delta = x0, y0, psi0, delta0
     sum_e = math.hypot(x - ref_x[0], y - ref_y[0])  # e_0
+    n_compared = 1
     for k in range(n_steps):
         delta = min(max(delta + rate * dt, -delta_max), delta_max)
         omega = v[k] / wheelbase * math.tan(delta)
@@ -41,8 +43,10 @@ def rollout(x0: float, y0: float, psi0: float, delta0: float, rate: float, v: li
         ys.append(y)
         psis.append(psi)
         deltas.append(delta)
-        sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])  # e_{k+1}, inline
-    return Rollout(xs, ys, psis, deltas, sum_e)
+        if not math.isnan(ref_x[k + 1]):  # past the reference's horizon there is no r_k to compare with
+            sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])  # e_{k+1}, inline
+            n_compared += 1
+    return Rollout(xs, ys, psis, deltas, sum_e, n_compared)
 
 
 def footprint_grid(rear_m: float, front_m: float, width_m: float, spacing_m: float) -> tuple[list, list]:
@@ -131,7 +135,7 @@ def total_costs(rollouts: list[Rollout], sweeps: list[Sweep], goal_x: float, goa
         d2 = (r.x[-1] - goal_x) ** 2 + (r.y[-1] - goal_y) ** 2
         c_goal = 1.0 - math.exp(-d2 / (2.0 * lookahead_m**2))
         c_head = 1.0 - math.exp(-wrap(r.psi[-1] - goal_psi) ** 2 / (2.0 * math.pi**2))
-        e_mean = r.sum_e / len(r.x)  # mean over the points 0..N (the prose of VII-A)
+        e_mean = r.sum_e / r.n_compared  # mean over the compared points (the prose of VII-A)
         c_path = 1.0 - math.exp(-0.5 * (20.0 * e_mean / lookahead_m) ** 2)
         c_obs = min(max(sw.c_obs, 0.0), 1.0)
         totals.append(wg * c_goal + wh * c_head + w_p * c_path + w_obs * c_obs)

@@ -219,7 +219,7 @@ def test_planner_stages_5_and_6_match_the_oracle(scene):
     rollouts, sweeps = [], []
     for i, rate in enumerate(c.rates.tolist()):
         r = oracle.rollout(s.x, s.y, s.psi, delta0, rate, v, d.n_steps, opt.dt_s, veh.wheelbase_m,
-                           veh.max_steer_rad, d.reference.x.tolist(), d.reference.y.tolist())
+                           veh.max_steer_rad, *(a.tolist() for a in d.reference.compared()))
         assert c.x[i].tolist() == r.x and c.y[i].tolist() == r.y
         assert abs(c.sum_e[i] - r.sum_e) <= 1e-12 * max(1.0, r.sum_e)
         sw = oracle.sweep(r.x, r.y, r.psi, cells, tile.center_x, tile.center_y, tile.resolution_m,

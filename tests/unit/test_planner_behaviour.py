@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from services.local_planner.core import Planner, PlannerState, ThreatIn
+from services.local_planner.core import Planner, PlannerState, ThreatIn, TileIn
 from tests import factories as F
 from tests import oracle_planner as oracle
 
@@ -97,8 +97,10 @@ def test_obstacle_in_an_aisle_is_avoided_with_a_clear_footprint():
         if beside.any():
             passing.append(float(ey[beside].min()))
     assert s.x > 3.6  # got past
-    # Beside the pallet the body's right edge stays left of its top (y = -0.2).
-    assert passing and min(passing) > AISLE_OBSTACLE[3]
+    # Beside the pallet the body's right edge stays left of its top (y = -0.2), to within what the
+    # footprint sampling resolves: samples <= one cell (0.05 m) apart can let an edge cut a corner of an
+    # occupied cell between them by up to half a cell (DESIGN.md: sampled on the SDF grid).
+    assert passing and min(passing) > AISLE_OBSTACLE[3] - 0.05 / 2
 
 
 def test_obstacle_ahead_rules_out_the_straight_candidate_and_the_choice_is_clear():
@@ -347,3 +349,28 @@ def test_danger_obstacle_brakes_and_severity_slows():
     # Caution (severity 1, no danger): the target speed halves.
     caution, _ = planner.step(PlannerState(), F.inputs(s, path, tile, threat=ThreatIn(1.0, False, None)))
     assert caution.diagnostics.v_target_mps == pytest.approx(0.5 * free.diagnostics.v_target_mps)
+
+
+def test_tile_reach_by_hand():
+    from services.local_planner.core.footprint import rectangle_footprint
+    from services.local_planner.core.planner import tile_reach
+
+    # 100 x 100 cells of 0.1 m centred on (0, 0): edges at +-5 m. Vehicle at (1, 0.5):
+    # nearest edge is x = 5 - 1 = 4 m away (y: 5 - 0.5 = 4.5, and 5.5 / 6 on the other sides).
+    tile = TileIn(np.zeros((100, 100), np.float32), 0.0, 0.0, 0.1)
+    # Footprint 0.2 m behind to 1.0 m ahead of the axle, 0.6 m wide: disk centre (0.4, 0), radius
+    # hypot(0.6, 0.3) = 0.6708; its farthest point from the axle is 0.4 + 0.6708 = 1.0708 m.
+    fp = rectangle_footprint(0.2, 1.0, 0.6, 0.1)
+    assert tile_reach(tile, 1.0, 0.5, fp) == pytest.approx(4.0 - (0.4 + math.hypot(0.6, 0.3)) - 0.1)
+
+
+def test_lookahead_is_capped_to_what_the_tile_can_show():
+    # golf_cart at 2.5 m/s wants L = 2.5 * 3 * 1.2 = 9 m, but a 10 m tile (+-5 m) cannot hold a 9 m rollout of
+    # a 2 m cart: uncapped, every candidate would run off the tile (1.0) and be discarded.
+    planner = Planner(F.params("golf_cart"))
+    tile = TileIn(np.zeros((100, 100), np.float32), 0.0, 0.0, 0.1)
+    out, _ = planner.step(PlannerState(), F.inputs(F.state(v=2.5), F.straight_path(40.0), tile))
+    fp = planner.footprint(0.1)
+    assert out.diagnostics.lookahead_m < 9.0
+    assert out.trajectory.source == "optimizer" and out.diagnostics.n_feasible == 25
+    assert out.diagnostics.lookahead_m == pytest.approx(5.0 - (fp.radius + math.hypot(fp.cx, fp.cy)) - 0.1)

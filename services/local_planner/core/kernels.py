@@ -49,7 +49,7 @@ def rollout_candidates(  # pragma: no cover - compiled
     rates,                          # (Nc,) steering rates after shaping [rad/s]
     v,                              # (n_steps+1,) signed speed profile [m/s]
     n_steps, dt, wheelbase, delta_max,
-    ref_x, ref_y,                   # (n_steps+1,) reference trajectory [m]
+    ref_x, ref_y,                   # (n_steps+1,) reference trajectory [m]; NaN past its horizon
     out_x, out_y, out_psi, out_delta,   # (Nc, n_steps+1)
     out_sum_e,                      # (Nc,) inline deviation sum (IV-E) [m]
 ):
@@ -80,7 +80,8 @@ def rollout_candidates(  # pragma: no cover - compiled
             out_y[i, k + 1] = y
             out_psi[i, k + 1] = psi
             out_delta[i, k + 1] = d
-            sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])
+            if ref_x[k + 1] == ref_x[k + 1]:  # no reference point past its horizon: not compared
+                sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])
         out_sum_e[i] = sum_e
 
 

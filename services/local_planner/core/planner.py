@@ -24,7 +24,7 @@ from services.local_planner.core.candidates import shaped_rates, steering_rate_b
 from services.local_planner.core.completion import CompletionResult, evaluate_completion, is_behind, progress_metric
 from services.local_planner.core.cost import Costs, evaluate_costs
 from services.local_planner.core.footprint import Footprint, vehicle_footprint
-from services.local_planner.core.inputs import PathIn, PlannerInputs, VehicleStateIn
+from services.local_planner.core.inputs import PathIn, PlannerInputs, TileIn, VehicleStateIn
 from services.local_planner.core.longitudinal import (
     braking_zone,
     curvature_speed_limits,
@@ -139,6 +139,27 @@ def emergency_trajectory(state: VehicleStateIn | None, params: PlannerParams) ->
     """The e-brake bypass: no optimization, zero velocity at once (paper I)."""
     o = params.optimizer
     return hold_trajectory(state, o.stop_points, o.dt_s, "ebrake", REASON_EMERGENCY, params.vehicle.max_steer_rad)
+
+
+def tile_reach(tile: TileIn, x: float, y: float, fp: Footprint) -> float:
+    """How far the rear axle can travel in any direction with the whole footprint on the tile [m].
+
+    Cells off the tile count as 1.0 (unknown is not free), so a rollout longer
+    than this is discarded whatever the world holds: the lookahead is capped
+    here (a 20 m tile cannot carry a 10 m rollout of a 2.4 m cart from its
+    centre), instead of every long candidate failing the hard cut.
+    """
+    rows, cols = tile.data.shape
+    half_w, half_h = cols * tile.resolution_m / 2.0, rows * tile.resolution_m / 2.0
+    to_edge = min(tile.center_x + half_w - x, x - (tile.center_x - half_w),
+                  tile.center_y + half_h - y, y - (tile.center_y - half_h))
+    body = fp.radius + math.hypot(fp.cx, fp.cy)  # farthest footprint sample from the rear axle
+    return to_edge - body - tile.resolution_m
+
+
+def opt_min_reach(tile: TileIn) -> float:
+    """A floor for the cap: one cell, so a vehicle at the tile's rim still gets a (discarded) rollout."""
+    return tile.resolution_m
 
 
 class _Workspace:
@@ -264,6 +285,8 @@ class Planner:
 
         # Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
         L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
+        fp = self.footprint(tile.resolution_m)
+        L = min(L, max(tile_reach(tile, s.x, s.y, fp), opt_min_reach(tile)))
         goal = lookahead_goal(pp, limits, ptr, s.x, s.y, travel, L, ctx.forward_half_angle_rad)
         t2 = clock()
 
@@ -306,13 +329,13 @@ class Planner:
         n_c = rates.shape[0]
         (tx, ty, tpsi, tdelta), (sum_e, c_max, c_obs, i_max, status) = self._ws.views(n_c, n_steps + 1)
         delta0 = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
+        ref_x, ref_y = ref.compared()
         kernels.rollout_candidates(float(s.x), float(s.y), float(s.psi), float(delta0), rates, v_signed, n_steps,
-                                   opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref.x, ref.y, tx, ty, tpsi, tdelta,
+                                   opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref_x, ref_y, tx, ty, tpsi, tdelta,
                                    sum_e)
         t5 = clock()
 
         # Stage 6: footprint SDF sweep, hard cut, cost terms, adaptive weights, choice.
-        fp = self.footprint(tile.resolution_m)
         sat = self._ws.sat(*tile.data.shape)
         data = np.ascontiguousarray(tile.data)
         kernels.free_cell_integral(data, sat)
@@ -320,7 +343,7 @@ class Planner:
                                  float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                                  bool(opt.sdf_shortcut), float(opt.peak_threshold), c_max, i_max, c_obs, status)
         feasible = status == kernels.STATUS_FEASIBLE
-        costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], sum_e, n_steps + 1, c_obs, feasible,
+        costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], sum_e, ref.n_horizon + 1, c_obs, feasible,
                                goal.x, goal.y, goal.psi, L, d_eff, ctx.d_threshold_m,
                                ctx.w_goal, ctx.w_heading, ctx.w_path, ctx.w_obs)
         table = CandidateTable(

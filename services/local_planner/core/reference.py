@@ -4,8 +4,13 @@ s(t_k) by trapezoidal integration of the shared speed profile, capped at the
 lookahead distance L and at T_predict; each s(t_k) is located on the path by
 segment walking (np.interp on cumulative arc) from the vehicle's projection
 onto the path, with sub-segment interpolation of position, heading,
-curvature and steering angle. Candidate steps beyond the horizon compare
-against the last reference point (the reference holds there).
+curvature and steering angle. The reference is {r_k} for k = 0..N_ref
+(N_ref = min(T_predict / dt, the profile's steps)); the deviation sum of IV-E
+runs over the same k, so candidate points past the horizon are not compared.
+(Holding the last point for them, as first written, gave every candidate the
+same metres of tail deviation: with L = v T_predict factor the rollout always
+outlasts T_predict, and C_path saturated.) The arrays themselves hold the last
+point past the horizon, for display.
 """
 
 from __future__ import annotations
@@ -25,7 +30,14 @@ class Reference:
     psi: np.ndarray
     kappa: np.ndarray
     delta: np.ndarray
-    n_horizon: int  # reference steps before it holds
+    n_horizon: int  # N_ref: reference steps before it holds
+
+    def compared(self) -> tuple[np.ndarray, np.ndarray]:
+        """x, y with NaN past the horizon: the points the rollout kernel compares against."""
+        x, y = self.x.copy(), self.y.copy()
+        x[self.n_horizon + 1 :] = np.nan
+        y[self.n_horizon + 1 :] = np.nan
+        return x, y
 
 
 def projected_arc(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
