@@ -14,6 +14,9 @@ same. What they share lives here:
   vehicle sim follows any (v, delta, t) sequence; point 0 is the command).
 - `tile_values`: the SDF tile at ENU points (outside the tile: 1.0, unknown is not free).
 - `baseline_status`: the PlannerStatus the mission manager reads.
+- `BaselinePlanner`: the cycle both share around their planning step (guards,
+  route cursor, hard-threshold completion, lookahead goal and speed cap, stop
+  and drive commands).
 """
 
 from __future__ import annotations
@@ -24,9 +27,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.schemas import Header, PlannerStatus
-from services.local_planner.core import PathIn, TileIn
+from common.vehicle import VehicleProfile
+from services.local_planner.core import PathIn, TileIn, VehicleStateIn
 from services.local_planner.core.longitudinal import curvature_speed_limits
-from services.local_planner.core.params import PlannerParams
+from services.local_planner.core.lookahead import LookaheadGoal, lookahead_distance, lookahead_goal
+from services.local_planner.core.params import PlannerParams, load_params
 from services.local_planner.core.path import PreparedPath, prepare_path
 from services.local_planner.core.tracking import advance_pointer, initial_pointer
 from services.threat.core import TileSpec
@@ -139,3 +144,56 @@ def baseline_status(stamps: Stamps, cycle_ns: int, active: bool, reason: str, so
         header=stamps.header(cycle_ns), cycle_time_ns=cycle_ns, active=active, reason=reason, source=source,
         stage_ns=[], chosen=-1, n_feasible=0, progress=cursor.progress, pointer=cursor.pointer, route_id=route_id,
     )
+
+
+@dataclass(frozen=True)
+class Approach:
+    """Where a baseline is heading this cycle."""
+
+    goal: LookaheadGoal
+    lookahead_m: float
+    v_cap: float  # min(the walk's speed limit, the approach speed toward the completion radius)
+
+
+class BaselinePlanner:
+    """The cycle both baselines share; a subclass plans in `cycle` between `approach` and `drive`."""
+
+    name = ""
+
+    def __init__(self, profile: VehicleProfile, context: str, command_dt_s: float, command_points: int) -> None:
+        self.profile = profile
+        self.planner_params = load_params(profile, context)
+        self.cursor = RouteCursor(self.planner_params)
+        self.stamps = Stamps()
+        self._command_dt_s = command_dt_s
+        self._command_points = command_points
+
+    def ebrake(self, state: VehicleStateIn) -> None:
+        return None  # no emergency bypass: a classical planner's own obstacle rule is its only reaction
+
+    def stop(self, inp, reason: str) -> tuple[Command, PlannerStatus]:
+        cmd = constant_command(0.0, inp.state.delta, self._command_dt_s, self._command_points)
+        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, reason, "stop", self.cursor, inp.route_id)
+
+    def drive(self, inp, v: float, delta: float) -> tuple[Command, PlannerStatus]:
+        cmd = constant_command(v, delta, self._command_dt_s, self._command_points)
+        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, "", self.name, self.cursor, inp.route_id)
+
+    def approach(self, inp) -> Approach | tuple[Command, PlannerStatus]:
+        """Guards, the route cursor, hard distance-threshold completion, the lookahead goal and the speed cap;
+        a (command, status) pair when the cycle ends here."""
+        if not inp.active:
+            return self.stop(inp, REASON_INACTIVE)
+        if inp.path is None:
+            return self.stop(inp, REASON_NO_PATH)
+        s, veh, ctx, cur = inp.state, self.profile, self.planner_params.context, self.cursor
+        pp = cur.update(inp.path, s.x, s.y, s.psi)
+        radius = ctx.near_goal_full_m
+        if cur.completed or cur.goal_distance(s.x, s.y) <= radius:  # hard distance threshold
+            cur.completed = True
+            return self.stop(inp, REASON_COMPLETED)
+        L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
+        goal = lookahead_goal(pp, cur.limits, cur.pointer, s.x, s.y, s.psi, L, ctx.forward_half_angle_rad)
+        to_goal = min(cur.remaining_m, cur.goal_distance(s.x, s.y))
+        v_cap = min(goal.v_target, approach_speed(to_goal, radius, veh.comfort_decel_mps2, ctx.v_min_mps))
+        return Approach(goal, L, v_cap)

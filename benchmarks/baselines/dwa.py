@@ -36,25 +36,10 @@ import msgspec
 import numpy as np
 from msgspec import Meta
 
-from benchmarks.baselines import (
-    REASON_BLOCKED,
-    REASON_COMPLETED,
-    REASON_INACTIVE,
-    REASON_NO_PATH,
-    Command,
-    RouteCursor,
-    Stamps,
-    approach_speed,
-    baseline_status,
-    constant_command,
-    hit_cost,
-    tile_values,
-)
+from benchmarks.baselines import REASON_BLOCKED, Approach, BaselinePlanner, Command, hit_cost, tile_values
 from benchmarks.closed_loop import CycleInputs
 from common.schemas import PlannerStatus
 from common.vehicle import VehicleProfile
-from services.local_planner.core import VehicleStateIn, load_params
-from services.local_planner.core.lookahead import lookahead_distance, lookahead_goal
 
 
 class DwaParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -102,18 +87,15 @@ def unicycle_rollouts(x: float, y: float, psi: float, v: np.ndarray, omega: np.n
     return xs, ys, heading
 
 
-class DwaPlanner:
+class DwaPlanner(BaselinePlanner):
     name = "dwa"
 
     def __init__(self, profile: VehicleProfile, context: str, inflation_m: float,
                  params: DwaParams = DwaParams()) -> None:
         """`inflation_m`: the threat tile's inflation width (which tile cost means 'within half a width')."""
-        self.profile = profile
+        super().__init__(profile, context, params.rollout_dt_s, params.command_points)
         self.params = params
         self.context = context
-        self.planner_params = load_params(profile, context)
-        self.cursor = RouteCursor(self.planner_params)
-        self.stamps = Stamps()
         veh = profile
         # Yaw-rate limits of the plant at top speed (a unicycle planner has no other notion of them).
         self.omega_max = veh.max_speed_mps * math.tan(veh.max_steer_rad) / veh.wheelbase_m
@@ -123,31 +105,12 @@ class DwaPlanner:
         self.radius_m = math.hypot(veh.length_m / 2.0, veh.width_m / 2.0)
         self.hit = hit_cost(self.radius_m, inflation_m)
 
-    def ebrake(self, state: VehicleStateIn) -> None:
-        return None  # classical DWA has no emergency bypass; its own admissibility test must stop it
-
-    def _stop(self, inp: CycleInputs, reason: str) -> tuple[Command, PlannerStatus]:
-        cmd = constant_command(0.0, inp.state.delta, self.params.rollout_dt_s, self.params.command_points)
-        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, reason, "stop", self.cursor, inp.route_id)
-
     def cycle(self, inp: CycleInputs) -> tuple[Command, PlannerStatus]:
-        if not inp.active:
-            return self._stop(inp, REASON_INACTIVE)
-        if inp.path is None:
-            return self._stop(inp, REASON_NO_PATH)
+        heading = self.approach(inp)
+        if not isinstance(heading, Approach):
+            return heading
         s, p, veh = inp.state, self.params, self.profile
-        ctx = self.planner_params.context
-        cur = self.cursor
-        pp = cur.update(inp.path, s.x, s.y, s.psi)
-        radius = ctx.near_goal_full_m
-        if cur.completed or cur.goal_distance(s.x, s.y) <= radius:  # hard distance threshold
-            cur.completed = True
-            return self._stop(inp, REASON_COMPLETED)
-
-        L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
-        goal = lookahead_goal(pp, cur.limits, cur.pointer, s.x, s.y, s.psi, L, ctx.forward_half_angle_rad)
-        to_goal = min(cur.remaining_m, cur.goal_distance(s.x, s.y))
-        v_cap = min(goal.v_target, approach_speed(to_goal, radius, veh.comfort_decel_mps2, ctx.v_min_mps))
+        goal, L, v_cap = heading.goal, heading.lookahead_m, heading.v_cap
 
         omega_now = s.v * math.tan(s.delta) / veh.wheelbase_m
         v_lo, v_hi, w_lo, w_hi = dynamic_window(max(s.v, 0.0), omega_now, v_cap, self.omega_max,
@@ -168,7 +131,7 @@ class DwaPlanner:
         dist = np.where(hits, arc[np.arange(arc.shape[0]), np.argmax(hit, axis=1)], np.inf)
         admissible = vv <= np.sqrt(2.0 * dist * veh.hard_decel_mps2)
         if not np.any(admissible & (vv > 0.0)):
-            return self._stop(inp, REASON_BLOCKED)
+            return self.stop(inp, REASON_BLOCKED)
 
         d_goal = np.hypot(xs[:, -1] - goal.x, ys[:, -1] - goal.y) / max(L, 1e-6)
         dpsi = np.abs(np.arctan2(np.sin(hs[:, -1] - goal.psi), np.cos(hs[:, -1] - goal.psi))) / math.pi
@@ -180,5 +143,4 @@ class DwaPlanner:
         v_star, w_star = float(vv[best]), float(ww[best])
         delta = (steering_from_omega(v_star, w_star, veh.wheelbase_m, veh.max_steer_rad)
                  if v_star >= p.min_speed_for_steer_mps else s.delta)
-        cmd = constant_command(v_star, delta, p.rollout_dt_s, p.command_points)
-        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, "", "dwa", cur, inp.route_id)
+        return self.drive(inp, v_star, delta)

@@ -32,25 +32,10 @@ import msgspec
 import numpy as np
 from msgspec import Meta
 
-from benchmarks.baselines import (
-    REASON_BLOCKED,
-    REASON_COMPLETED,
-    REASON_INACTIVE,
-    REASON_NO_PATH,
-    Command,
-    RouteCursor,
-    Stamps,
-    approach_speed,
-    baseline_status,
-    constant_command,
-    hit_cost,
-    tile_values,
-)
+from benchmarks.baselines import REASON_BLOCKED, Approach, BaselinePlanner, Command, hit_cost, tile_values
 from benchmarks.closed_loop import CycleInputs
 from common.schemas import PlannerStatus
 from common.vehicle import VehicleProfile
-from services.local_planner.core import VehicleStateIn, load_params
-from services.local_planner.core.lookahead import lookahead_distance, lookahead_goal
 
 
 class PurePursuitParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -73,25 +58,15 @@ def pursuit_steering(kappa: float, wheelbase_m: float, max_steer_rad: float) -> 
     return min(max(math.atan(wheelbase_m * kappa), -max_steer_rad), max_steer_rad)
 
 
-class PurePursuitPlanner:
+class PurePursuitPlanner(BaselinePlanner):
     name = "pure_pursuit"
 
     def __init__(self, profile: VehicleProfile, context: str, inflation_m: float,
                  params: PurePursuitParams = PurePursuitParams()) -> None:
         """`inflation_m`: the threat tile's inflation width (which tile cost means 'within half a width')."""
-        self.profile = profile
+        super().__init__(profile, context, params.command_dt_s, params.command_points)
         self.params = params
-        self.planner_params = load_params(profile, context)
-        self.cursor = RouteCursor(self.planner_params)
-        self.stamps = Stamps()
         self.hit = hit_cost(profile.width_m / 2.0, inflation_m)
-
-    def ebrake(self, state: VehicleStateIn) -> None:
-        return None  # the tracker's own stop rule is its only obstacle reaction
-
-    def _stop(self, inp: CycleInputs, reason: str) -> tuple[Command, PlannerStatus]:
-        cmd = constant_command(0.0, inp.state.delta, self.params.command_dt_s, self.params.command_points)
-        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, reason, "stop", self.cursor, inp.route_id)
 
     def blocked(self, inp: CycleInputs, speed: float) -> bool:
         """Centre-line corridor check: the global path ahead, out to the stopping distance, on the tile."""
@@ -106,26 +81,14 @@ class PurePursuitPlanner:
         return bool(np.any((cost > self.hit) | (cost >= 1.0)))
 
     def cycle(self, inp: CycleInputs) -> tuple[Command, PlannerStatus]:
-        if not inp.active:
-            return self._stop(inp, REASON_INACTIVE)
-        if inp.path is None:
-            return self._stop(inp, REASON_NO_PATH)
-        s, veh, p = inp.state, self.profile, self.params
-        ctx = self.planner_params.context
-        cur = self.cursor
-        pp = cur.update(inp.path, s.x, s.y, s.psi)
-        radius = ctx.near_goal_full_m
-        if cur.completed or cur.goal_distance(s.x, s.y) <= radius:  # hard distance threshold
-            cur.completed = True
-            return self._stop(inp, REASON_COMPLETED)
-
-        ld = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
-        target = lookahead_goal(pp, cur.limits, cur.pointer, s.x, s.y, s.psi, ld, ctx.forward_half_angle_rad)
+        heading = self.approach(inp)
+        if not isinstance(heading, Approach):
+            return heading
+        s, veh = inp.state, self.profile
+        target = heading.goal
         kappa, _ = pursuit_curvature(s.x, s.y, s.psi, target.x, target.y)
         delta = pursuit_steering(kappa, veh.wheelbase_m, veh.max_steer_rad)
-        to_goal = min(cur.remaining_m, cur.goal_distance(s.x, s.y))
-        v = min(target.v_target, approach_speed(to_goal, radius, veh.comfort_decel_mps2, ctx.v_min_mps))
+        v = heading.v_cap
         if self.blocked(inp, max(s.v, v)):
-            return self._stop(inp, REASON_BLOCKED)
-        cmd = constant_command(v, delta, p.command_dt_s, p.command_points)
-        return cmd, baseline_status(self.stamps, inp.cycle_ns, inp.active, "", "pure_pursuit", cur, inp.route_id)
+            return self.stop(inp, REASON_BLOCKED)
+        return self.drive(inp, v, delta)
