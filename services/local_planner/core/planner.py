@@ -157,11 +157,6 @@ def tile_reach(tile: TileIn, x: float, y: float, fp: Footprint) -> float:
     return to_edge - body - tile.resolution_m
 
 
-def opt_min_reach(tile: TileIn) -> float:
-    """A floor for the cap: one cell, so a vehicle at the tile's rim still gets a (discarded) rollout."""
-    return tile.resolution_m
-
-
 class _Workspace:
     """Preallocated kernel outputs, grown on demand (no effect on results).
 
@@ -286,7 +281,8 @@ class Planner:
         # Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
         L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
         fp = self.footprint(tile.resolution_m)
-        L = min(L, max(tile_reach(tile, s.x, s.y, fp), opt_min_reach(tile)))
+        # At least one cell: a vehicle at the tile's rim still gets a (discarded) rollout.
+        L = min(L, max(tile_reach(tile, s.x, s.y, fp), tile.resolution_m))
         goal = lookahead_goal(pp, limits, ptr, s.x, s.y, travel, L, ctx.forward_half_angle_rad)
         t2 = clock()
 
