@@ -84,8 +84,9 @@ def test_revisions_count_per_route_and_path_is_republished(system):
     other = ask(bus, PlanRequest(vehicle=V, route_id="other", start=Pose2D(x=0.0, y=0.0),
                                  waypoints=[Pose2D(x=3.0, y=0.0)]))
     assert other.path.revision == 0
-    mark = paths.mark()
-    again = paths.wait_for(lambda m: m.route_id == "other", since=mark, timeout_s=6.0)  # 1 Hz re-publish (slack for a loaded machine)
+    # The on-change publication of "other" may still be in flight: wait for a later one, the 1 Hz re-publish
+    # (6 s of slack for a loaded machine).
+    again = paths.wait_for(lambda m: m.route_id == "other" and m.header.seq > other.path.header.seq, timeout_s=6.0)
     assert again.revision == 0 and again.header.seq > other.path.header.seq
 
 
