@@ -1,12 +1,14 @@
-"""`steerstack evaluate SCENARIO... [--planner P] [--seeds N] [--json] [--out DIR]`: closed-loop evaluation.
+"""`steerstack evaluate SCENARIO... [--planner P] [--seeds N] [--jobs N] [--json]`: closed-loop evaluation.
 
 Runs each (scenario, planner, seed) of the suite (`benchmarks.suite`) with a
-progress bar, then shows a table with each run's figures and whether it met
-its scenario's pass criteria (the scenario file's `[criteria]` table), and
-writes one PNG per scenario (the driven paths of every seed and planner over
-the world). `--json` prints one JSON object per run on stdout instead of the
-table. `--results` runs the whole suite on every planner and writes
-benchmarks/RESULTS.md (`benchmarks.results`).
+progress bar, over `--jobs` worker processes, then shows a table with each
+run's figures, its real-time factor and whether it met its scenario's pass
+criteria (the scenario file's `[criteria]` table), and writes one PNG per
+scenario (the driven paths of every seed and planner over the world).
+`--json` prints one JSON object per run on stdout instead of the table.
+`--generated N [--seed S]` runs N generated worlds (`steerstack generate`'s
+families) instead of the suite. `--results` runs the suite (or the generated
+worlds) on every planner and writes benchmarks/RESULTS.md (`benchmarks.results`).
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ import msgspec
 
 from benchmarks import results as results_md
 from benchmarks.scenario_plot import plot_scenario
-from benchmarks.suite import PLANNERS, Result, jobs, real_time_factor, run_with_progress
+from benchmarks.suite import (PLANNERS, Result, generate_worlds, jobs, real_time_factor,
+                              run_with_progress, worker_count)
 from common.config import ConfigError
 from common.scenario import load_scenario, suite
 
@@ -40,7 +43,7 @@ def results_table(results: Sequence[Result]):
 
     table = Table(title="closed-loop evaluation")
     for col in ("scenario", "planner", "seed", "outcome", "pass", "time s", "coll", "min clr m", "rms dev m",
-                "max dev m", "final m", "final rad", "false compl", "ebrake", "p99 ms", "why not"):
+                "max dev m", "final m", "final rad", "false compl", "ebrake", "p99 ms", "rt x", "why not"):
         table.add_column(col, justify="left" if col in ("scenario", "planner", "outcome", "why not") else "right")
     for r in results:
         m = r.metrics
@@ -48,7 +51,7 @@ def results_table(results: Sequence[Result]):
                       _fmt(m.time_s, 1), str(m.collisions), _fmt(m.min_clearance_m), _fmt(m.rms_path_deviation_m),
                       _fmt(m.max_path_deviation_m), _fmt(m.final_position_error_m), _fmt(m.final_heading_error_rad),
                       _fmt(m.false_completion), str(m.ebrake_events), _fmt(m.planner_cycle_p99_ms),
-                      "; ".join(r.why))
+                      _fmt(m.real_time_factor, 1), "; ".join(r.why))
     return table
 
 
@@ -58,32 +61,58 @@ def parser() -> argparse.ArgumentParser:
                    help="scenario names or .toml paths (default: the suite, every scenario with [criteria])")
     p.add_argument("--planner", action="append", choices=PLANNERS,
                    help="local planner (repeat to compare; default steerstack)")
-    p.add_argument("--seeds", type=int, default=3, help="seeds 0..N-1 per scenario (default 3)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="seeds 0..N-1 per scenario (default 3; 1 on generated worlds)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="worker processes for the runs (default 1; 0: one per CPU); the records are the same")
+    p.add_argument("--generated", type=int, metavar="N",
+                   help="evaluate N generated worlds (steerstack generate's families, split evenly) instead")
+    p.add_argument("--seed", type=int, default=0, help="the generated worlds' seed (default 0)")
+    p.add_argument("--worlds", type=Path, default=None,
+                   help="where the generated worlds' files go (default recordings/worlds/generated-<seed>)")
     p.add_argument("--json", action="store_true", help="one JSON object per run on stdout, no table")
     p.add_argument("--out", type=Path, default=Path("recordings/eval"), help="where the PNGs go")
     p.add_argument("--results", action="store_true",
-                   help="run the suite on all planners and write benchmarks/RESULTS.md")
+                   help="run the suite (or --generated worlds) on all planners and write benchmarks/RESULTS.md")
     return p
+
+
+def _results_argv(args) -> list[str]:
+    argv = ["--jobs", str(args.jobs)]
+    if args.seeds is not None:
+        argv += ["--seeds", str(args.seeds)]
+    if args.generated is not None:
+        argv += ["--generated", str(args.generated), "--seed", str(args.seed)]
+    if args.worlds is not None:
+        argv += ["--worlds", str(args.worlds)]
+    return argv
 
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
     if args.results:
-        return results_md.main(["--seeds", str(args.seeds)] if args.seeds != 3 else [])
-    if args.seeds < 1:
-        print("--seeds must be >= 1", file=sys.stderr)
+        return results_md.main(_results_argv(args))
+    seeds = args.seeds if args.seeds is not None else (1 if args.generated is not None else 3)
+    try:
+        processes = worker_count(args.jobs)
+        if seeds < 1:
+            raise ValueError(f"--seeds {seeds} out of range: at least 1")
+        if args.generated is not None and args.scenarios:
+            raise ValueError("give scenarios or --generated N, not both")
+        if args.generated is not None:
+            scenarios = generate_worlds(args.generated, args.seed,
+                                        args.worlds or Path("recordings/worlds") / f"generated-{args.seed}")
+        else:
+            scenarios = [load_scenario(s) for s in (args.scenarios or suite())]
+    except (ValueError, ConfigError) as exc:
+        print(f"steerstack evaluate: {exc}", file=sys.stderr)
         return 2
     from rich.console import Console
 
     stream = sys.stderr if args.json else sys.stdout
     console = Console(stderr=args.json, width=None if stream.isatty() else 220)  # a log file gets the whole table
-    try:
-        scenarios = [load_scenario(s) for s in (args.scenarios or suite())]
-    except ConfigError as exc:
-        print(f"steerstack evaluate: {exc}", file=sys.stderr)
-        return 2
     planners = args.planner or ["steerstack"]
-    done = run_with_progress(jobs(scenarios, planners, args.seeds), console)
+    done = run_with_progress(jobs(scenarios, planners, seeds), console, processes)
     results = [r for r, _ in done]
     traces = [t for _, t in done]
     if args.json:
@@ -93,12 +122,19 @@ def main(argv: list[str] | None = None) -> int:
             print(msgspec.json.encode(row).decode(), flush=True)
     else:
         console.print(results_table(results))
-    for sc in scenarios:
-        png = plot_scenario(sc, [t for t in traces if t.scenario == sc.name], args.out / f"{sc.name}.png")
-        console.print(f"plot: {png}")
+    if args.generated is None:  # one plot per world would be hundreds of files
+        for sc in scenarios:
+            png = plot_scenario(sc, [t for t in traces if t.scenario == sc.name], args.out / f"{sc.name}.png")
+            console.print(f"plot: {png}")
+    else:
+        for row in results_md.generated_rows(results, by_family=True):
+            console.print("  ".join(row))
     passed = sum(r.passed for r in results)
+    worst = min(results, key=lambda r: r.metrics.real_time_factor).metrics
     console.print(f"{passed}/{len(results)} runs passed; real-time factor {real_time_factor(traces):.1f}x "
-                  f"({sum(t.sim_s for t in traces):.0f} s simulated in {sum(t.wall_s for t in traces):.1f} s)")
+                  f"({sum(t.sim_s for t in traces):.0f} s simulated in {sum(t.wall_s for t in traces):.1f} s of "
+                  f"run wall time); slowest run {worst.real_time_factor:.1f}x ({worst.scenario} / {worst.planner} / "
+                  f"seed {worst.seed})")
     return 0
 
 

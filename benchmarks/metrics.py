@@ -66,6 +66,7 @@ class RunMetrics(msgspec.Struct, frozen=True):
     overshoot_m: float | None
     terminal_steer_reversals: int
     distance_m: float
+    final_speed_mps: float  # true speed at the end of the run (after the settle: 0 when it came to rest)
     reason: str  # the mission manager's last reason
     sim_time_s: float
     wall_time_s: float
@@ -159,6 +160,7 @@ def measure(trace: RunTrace, scenario: Scenario) -> RunMetrics:
         overshoot_m=overshoot,
         terminal_steer_reversals=steer_reversals(np.asarray(trace.delta)[terminal]) if x.size else 0,
         distance_m=float(travelled[-1]) if x.size else 0.0,
+        final_speed_mps=abs(float(trace.v[-1])) if trace.v else 0.0,
         reason=trace.mission_reason,
         sim_time_s=round(trace.sim_s, 3),
         wall_time_s=trace.wall_s,
