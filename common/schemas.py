@@ -202,12 +202,17 @@ class PlanRequest(msgspec.Struct, frozen=True):
     directions: list[int] = []
     v_max_mps: float | None = None
     avoid: list[Region] = []  # a replan's regions to keep out of; a strategy that cannot must refuse
+    # Coverage tasks (strategy `coverage`): the waypoints are the field's closed boundary ring.
+    implement_width_m: float | None = None  # swath width of one row
+    headland_m: float | None = None  # width of the turning strip inside the boundary
 
 
 class PlanReply(msgspec.Struct, frozen=True):
     ok: bool
     reason: str = ""
     path: GlobalPath | None = None
+    # Diagnostics of the plan (also on a refusal): planning_time_ms, expanded_nodes, path_length_m, ...
+    stats: dict[str, float] = {}
 
 
 # --- threat assessment ------------------------------------------------------

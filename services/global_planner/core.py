@@ -1,19 +1,30 @@
-"""Global planner core (pure, no Zenoh): validate a PlanRequest, run its strategy.
+"""Global planner core (pure, no Zenoh): validate a PlanRequest, run its strategy, check its path.
 
-`plan(request, vehicle, params)` returns a `PlanOutcome`: either a DensePath
-(with warnings, which become PlanReply.reason) or the reason it failed.
-`RouteRevisions` is the explicit state of the shell: the revision counter
-per route id. `to_global_path` wraps a DensePath into the wire message.
+`plan(request, vehicle, params, world)` returns a `PlanOutcome`: either a
+DensePath (with warnings, which become PlanReply.reason) or the reason it
+failed, with the plan's diagnostics (`stats`) either way. The strategy comes
+from the registry (strategies/registry.py) by name, or `auto` picks one from
+the task (`choose_strategy`). Every path is checked against the output
+contract (validate.py): a world-aware strategy's path that breaks it is
+refused, the `waypoints` strategy's footprint is not checked (it does not see
+the world) and its curvature problems are warnings. `RouteRevisions` is the
+explicit state of the shell: the revision counter per route id.
+`to_global_path` wraps a DensePath into the wire message.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 from common.schemas import GlobalPath, Header, PlanRequest, Pose2D, Region
 from common.vehicle import VehicleProfile
-from services.global_planner.strategies import STRATEGIES, DensePath, PlanError, PlannerParams, StrategyInput
+from services.global_planner.strategies import DensePath, PlanError, PlannerParams, StrategyInput, registry
+from services.global_planner.validate import path_length, path_problems, validation_resolution
+from services.global_planner.world_view import PlannerWorld
+
+AUTO = "auto"
 
 
 @dataclass(frozen=True)
@@ -21,12 +32,29 @@ class PlanOutcome:
     ok: bool
     reason: str  # the failure, or the warnings of a successful plan ("" if none)
     path: DensePath | None = None
+    strategy: str = ""  # the strategy that ran (what `auto` chose)
+    stats: dict[str, float] = field(default_factory=dict)
+
+
+def choose_strategy(req: PlanRequest, world: PlannerWorld | None) -> str:
+    """What `auto` runs: coverage for a field (an implement width), else the route graph when the
+    world has one, else hybrid_astar when there is a world to see (or regions to avoid), else waypoints."""
+    if req.implement_width_m is not None:
+        return "coverage"
+    if world is not None and world.graph is not None:
+        return "route_graph"
+    if world is not None:
+        return "hybrid_astar"
+    return "waypoints"
 
 
 def validate(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams) -> str:
     """The first problem with a request, or "" when it can be planned."""
-    if req.strategy not in STRATEGIES:
-        return f"unknown strategy {req.strategy!r}; known: {', '.join(sorted(STRATEGIES))}"
+    if req.strategy != AUTO:
+        try:
+            registry.get(req.strategy)
+        except registry.UnknownStrategy as exc:
+            return str(exc).replace("; known: ", f"; known: {AUTO}, ", 1)
     if not req.waypoints:
         return "waypoints: empty (need at least one)"
     problem = _pose_problem("start", req.start)
@@ -47,6 +75,10 @@ def validate(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams) -
     for i, r in enumerate(req.avoid):
         if not (math.isfinite(r.x) and math.isfinite(r.y) and math.isfinite(r.radius_m) and r.radius_m > 0.0):
             return f"avoid[{i}]: x, y must be finite and radius_m > 0, got ({r.x}, {r.y}, {r.radius_m})"
+    for name in ("implement_width_m", "headland_m"):
+        value = getattr(req, name)
+        if value is not None and not (math.isfinite(value) and value >= (0.0 if name == "headland_m" else 0.05)):
+            return f"{name}={value} must be a finite width ({'>= 0' if name == 'headland_m' else '>= 0.05'} m)"
     corners = [(req.start.x, req.start.y)] + [(w.x, w.y) for w in req.waypoints]
     total = sum(math.dist(a, b) for a, b in zip(corners, corners[1:]))
     if total > params.max_path_length_m:
@@ -62,28 +94,66 @@ def _pose_problem(name: str, pose: Pose2D) -> str:
     return ""
 
 
-def plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams = PlannerParams()) -> PlanOutcome:
+def plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams = PlannerParams(),
+         world: PlannerWorld | None = None) -> PlanOutcome:
+    t0 = time.monotonic()
+    outcome = _plan(req, vehicle, params, world, t0)
+    outcome.stats["planning_time_ms"] = round((time.monotonic() - t0) * 1e3, 3)
+    return outcome
+
+
+def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams, world: PlannerWorld | None,
+          t0: float) -> PlanOutcome:
     problem = validate(req, vehicle, params)
     if problem:
         return PlanOutcome(ok=False, reason=problem)
-    cap = req.v_max_mps if req.v_max_mps is not None else math.inf
-    inp = StrategyInput(
-        start=req.start,
-        waypoints=list(req.waypoints),
-        directions=list(req.directions) or [1] * len(req.waypoints),
-        vehicle=vehicle,
-        params=params,
-        v_forward_mps=min(vehicle.max_speed_mps, cap),
-        v_reverse_mps=min(vehicle.max_reverse_speed_mps, cap),
-    )
+    name = choose_strategy(req, world) if req.strategy == AUTO else req.strategy
     try:
-        path = STRATEGIES[req.strategy](inp)
+        strategy = registry.get(name)
+    except registry.UnknownStrategy as exc:
+        return PlanOutcome(ok=False, reason=f"auto chose {name}: {exc}", strategy=name)
+    sees_world = bool(getattr(strategy, "SEES_WORLD", False))
+    if sees_world and world is None:
+        return PlanOutcome(ok=False, strategy=name, reason=(
+            f"{name}: this planner has no world (start it with --scenario or map = 'FILE.toml' in --params)"))
+    cap = req.v_max_mps if req.v_max_mps is not None else math.inf
+    stats: dict[str, float] = {}
+    try:
+        setup = getattr(strategy, "setup", None)
+        context = world.context(name, setup, vehicle, params) if setup is not None and world is not None else None
+        inp = StrategyInput(
+            start=req.start,
+            waypoints=list(req.waypoints),
+            directions=list(req.directions) or [1] * len(req.waypoints),
+            vehicle=vehicle,
+            params=params,
+            v_forward_mps=min(vehicle.max_speed_mps, cap),
+            v_reverse_mps=min(vehicle.max_reverse_speed_mps, cap),
+            world=world,
+            avoid=list(req.avoid),
+            context=context,
+            implement_width_m=req.implement_width_m,
+            headland_m=req.headland_m,
+            deadline=t0 + params.time_budget_s,
+        )
+        path = strategy.plan(inp)
     except PlanError as exc:
-        return PlanOutcome(ok=False, reason=f"{req.strategy}: {exc}")
+        stats.update(getattr(exc, "stats", {}))
+        return PlanOutcome(ok=False, reason=f"{name}: {exc}", strategy=name, stats=stats)
+    stats.update(path.stats)
     crossed = avoided_region_crossed(path, req.avoid)
     if crossed:  # every strategy's output is checked: one that cannot route round a region must not pretend
-        return PlanOutcome(ok=False, reason=f"{req.strategy}: {crossed}")
-    return PlanOutcome(ok=True, reason="; ".join(path.warnings), path=path)
+        return PlanOutcome(ok=False, reason=f"{name}: {crossed}", strategy=name, stats=stats)
+    static = world.raster(validation_resolution(vehicle)) if sees_world else None
+    problems = path_problems(path, vehicle, params, static)
+    if sees_world and problems:  # a bug in the strategy: never hand out a path that breaks the contract
+        return PlanOutcome(ok=False, reason=f"{name}: its path breaks the output contract: {'; '.join(problems)}",
+                           strategy=name, stats=stats)
+    warnings = list(path.warnings)
+    if not sees_world:
+        warnings += [p for p in problems if p not in warnings and "kappa" not in p]  # curvature is warned already
+    stats["path_length_m"] = round(path_length(path), 3)
+    return PlanOutcome(ok=True, reason="; ".join(warnings), path=path, strategy=name, stats=stats)
 
 
 def avoided_region_crossed(path: DensePath, avoid: list[Region]) -> str:

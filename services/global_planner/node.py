@@ -16,16 +16,18 @@ from common.clock import Stamper, now_ns
 from common.schemas import GlobalPath, PlanReply, PlanRequest
 from common.vehicle import VehicleProfile
 from services.global_planner.core import PlannerParams, RouteRevisions, plan, to_global_path
+from services.global_planner.world_view import PlannerWorld
 
 
 class GlobalPlannerNode:
     """One vehicle's route planning and its latest path."""
 
     def __init__(self, vehicle: str, profile: VehicleProfile, params: PlannerParams = PlannerParams(),
-                 clock: Callable[[], int] = now_ns) -> None:
+                 clock: Callable[[], int] = now_ns, world: PlannerWorld | None = None) -> None:
         self.vehicle = vehicle
         self.profile = profile
         self.params = params
+        self.world = world  # the static world the world-aware strategies plan in (None: waypoints only)
         self.revisions = RouteRevisions()
         self.stamper = Stamper(vehicle, clock)
         self.latest: GlobalPath | None = None
@@ -34,12 +36,12 @@ class GlobalPlannerNode:
         """Plan the request; a successful plan becomes `latest` (publish it at once)."""
         if req.vehicle != self.vehicle:
             return PlanReply(ok=False, reason=f"request for vehicle {req.vehicle!r} on {self.vehicle!r}'s planner")
-        outcome = plan(req, self.profile, self.params)
+        outcome = plan(req, self.profile, self.params, self.world)
         if not outcome.ok:
-            return PlanReply(ok=False, reason=outcome.reason)
+            return PlanReply(ok=False, reason=outcome.reason, stats=outcome.stats)
         self.latest = to_global_path(outcome.path, self.stamper.header(), req.route_id,
-                                     self.revisions.next(req.route_id), req.strategy)
-        return PlanReply(ok=True, reason=outcome.reason, path=self.latest)
+                                     self.revisions.next(req.route_id), outcome.strategy)
+        return PlanReply(ok=True, reason=outcome.reason, path=self.latest, stats=outcome.stats)
 
     def republication(self) -> GlobalPath | None:
         """The latest path again with a fresh header (seq, stamp): same route, same revision."""

@@ -3,7 +3,10 @@
 A successful plan is published on global_planner/path at once (revision
 counting per route id) and the latest path is re-published at
 republish_hz for late joiners. The vehicle profile comes from
---vehicle-profile, else from the --scenario's vehicle.
+--vehicle-profile, else from the --scenario's vehicle. The static world is
+loaded as the threat service loads it (world_view.planner_world): the params'
+`map` file, else the scenario's world; without either only the strategies that
+do not see the world can plan.
 """
 
 from __future__ import annotations
@@ -20,14 +23,16 @@ from common.schemas import PlanReply, PlanRequest
 from common.vehicle import VehicleProfile, load_vehicle
 from services.global_planner.core import PlannerParams
 from services.global_planner.node import GlobalPlannerNode
+from services.global_planner.world_view import PlannerWorld, planner_world
 
 NAME = "global_planner"
 
 
 class VehiclePlanner:
-    def __init__(self, bus: Bus, vehicle: str, profile: VehicleProfile, params: PlannerParams) -> None:
+    def __init__(self, bus: Bus, vehicle: str, profile: VehicleProfile, params: PlannerParams,
+                 world: PlannerWorld | None = None) -> None:
         self.vehicle = vehicle
-        self.node = GlobalPlannerNode(vehicle, profile, params)
+        self.node = GlobalPlannerNode(vehicle, profile, params, world=world)
         self.log = logs.get(NAME, vehicle)
         self.lock = threading.Lock()  # one publisher and one latest path between query and republish threads
         self.path_pub = bus.publisher(keys.PATH.for_vehicle(vehicle))
@@ -39,9 +44,10 @@ class VehiclePlanner:
                 self.path_pub.put(reply.path)
         if reply.ok:
             self.log.info("path_planned", route_id=req.route_id, revision=reply.path.revision,
-                          points=len(reply.path.x), warnings=reply.reason)
+                          strategy=reply.path.strategy, points=len(reply.path.x), warnings=reply.reason,
+                          **reply.stats)
         else:
-            self.log.warning("plan_refused", route_id=req.route_id, reason=reply.reason)
+            self.log.warning("plan_refused", route_id=req.route_id, reason=reply.reason, **reply.stats)
         return reply
 
     def republish(self) -> None:
@@ -76,13 +82,15 @@ class GlobalPlannerService:
 
 
 def build(bus: Bus, args: argparse.Namespace, params: PlannerParams) -> GlobalPlannerService:
+    scenario = load_scenario(args.scenario) if args.scenario is not None else None
     if args.vehicle_profile:
         profile = load_vehicle(args.vehicle_profile)
-    elif args.scenario is not None:
-        profile = load_scenario(args.scenario).vehicle_profile()
+    elif scenario is not None:
+        profile = scenario.vehicle_profile()
     else:
         raise ConfigError("give --scenario or --vehicle-profile (the vehicle's minimum turning radius and speeds)")
-    planners = {vid: VehiclePlanner(bus, vid, profile, params) for vid in args.vehicle}
+    world = planner_world(scenario, params.map, params.graph)  # one world for the fleet: rasters built once
+    planners = {vid: VehiclePlanner(bus, vid, profile, params, world) for vid in args.vehicle}
     return GlobalPlannerService(bus, planners, params.republish_hz)
 
 

@@ -8,7 +8,7 @@ import pytest
 from common.schemas import Header, PlanRequest, Pose2D, Region
 from common.vehicle import VehicleProfile
 from services.global_planner.core import PlannerParams, RouteRevisions, plan, to_global_path
-from services.global_planner.strategies import STRATEGIES
+from services.global_planner.strategies import registry
 
 # min turning radius = 2 / tan(0.5) = 3.6604 m; fillet radius 1.2 x that = 4.3925 m.
 VEHICLE = VehicleProfile(
@@ -138,7 +138,7 @@ def test_request_speed_cap():
         (request([]), "waypoints: empty"),
         (request([(float("nan"), 1.0)]), "waypoints[0].x"),
         (request([(1.0, 1.0)], start=(0.0, float("inf"))), "start.y"),
-        (request([(1.0, 1.0)], strategy="rrt_star"), "unknown strategy 'rrt_star'; known: waypoints"),
+        (request([(1.0, 1.0)], strategy="rrt_star"), "unknown strategy 'rrt_star'; known: auto, "),
         (request([(1.0, 1.0)], directions=[1, 1]), "directions: 2 entries"),
         (request([(1.0, 1.0)], directions=[0]), "directions[0]=0"),
         (request([(1.0, 1.0)], v_max_mps=-1.0), "v_max_mps"),
@@ -161,7 +161,7 @@ def test_waypoint_repeating_the_previous_point_is_dropped():
 
 
 def test_registry_and_wire_message():
-    assert "waypoints" in STRATEGIES
+    assert "waypoints" in registry.strategies()
     out = plan(request([(1.0, 0.0)]), VEHICLE, PlannerParams(max_spacing_m=0.2))
     rev = RouteRevisions()
     assert [rev.next("a"), rev.next("a"), rev.next("b")] == [0, 1, 0]

@@ -1,14 +1,9 @@
-"""Global-planner strategies, by name.
+"""Global-planner strategies: the contract (base.py) and the registry (registry.py).
 
-To add one: write `strategies/<name>.py` with `NAME` and `plan(StrategyInput) -> DensePath`
-(see base.py) and list it in STRATEGIES below.
+To add one: a module with `NAME` and `plan(StrategyInput) -> DensePath` (see base.py), registered
+under the `steerstack.strategies` entry-point group of its package's pyproject.toml.
 """
 
-from services.global_planner.strategies import waypoints
 from services.global_planner.strategies.base import DensePath, PlanError, PlannerParams, Strategy, StrategyInput
 
-STRATEGIES: dict[str, Strategy] = {
-    waypoints.NAME: waypoints.plan,
-}
-
-__all__ = ["STRATEGIES", "DensePath", "PlanError", "PlannerParams", "Strategy", "StrategyInput"]
+__all__ = ["DensePath", "PlanError", "PlannerParams", "Strategy", "StrategyInput"]

@@ -1,20 +1,29 @@
 """The contract every global-planner strategy implements.
 
-A strategy is a function `plan(StrategyInput) -> DensePath`; it raises
-`PlanError` (with a reason a person can act on) when it cannot plan. The
-request has already been validated (finite numbers, directions +1/-1, at
-least one waypoint) by the core before a strategy sees it.
+A strategy is a module (or any object) registered under the entry-point group
+`steerstack.strategies` (see registry.py) with:
+
+- `NAME`: the name a PlanRequest gives in `strategy`;
+- `plan(StrategyInput) -> DensePath`: raises `PlanError` (a reason a person can act on) when it cannot plan;
+- optionally `SEES_WORLD = True`: it routes round the static world, so its output must pass the
+  footprint check (validate.py) or the plan is refused; without it a footprint problem is a warning;
+- optionally `setup(world, vehicle, params) -> context`: precomputation once per world (an inflated
+  distance map, a graph index), cached on the `PlannerWorld` and handed back as `StrategyInput.context`.
+
+The request has already been validated (finite numbers, directions +1/-1, at least one waypoint)
+by the core before a strategy sees it.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
-from typing import Annotated, Callable
+from typing import Annotated, Any, Callable
 
 import msgspec
 from msgspec import Meta
 
-from common.schemas import Pose2D
+from common.schemas import Pose2D, Region
 from common.vehicle import VehicleProfile
 
 
@@ -27,6 +36,21 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     max_path_length_m: Annotated[float, Meta(gt=0.0, le=100_000.0)] = 20_000.0
     # Shell: the latest path is re-published at this rate for late joiners.
     republish_hz: Annotated[float, Meta(gt=0.0, le=10.0)] = 1.0
+    # The static map: a TOML file with a [world] table (scenarios/README.md); "" = the scenario's world.
+    map: str = ""
+    # A route graph for `route_graph`: a TOML file with [[graph.nodes]] and [[graph.edges]] tables.
+    graph: str = ""
+    # The footprint keeps at least this far from the static world (validate.py's clearance).
+    clearance_margin_m: Annotated[float, Meta(ge=0.0, le=2.0)] = 0.1
+    # A search that has not found a path by then is refused (never a hang).
+    time_budget_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 3.0
+    # hybrid_astar: expansions before it gives up (bounds memory as the time budget bounds time).
+    max_expansions: Annotated[int, Meta(ge=100, le=5_000_000)] = 200_000
+    # hybrid_astar: turning radius of the motion primitives = min turning radius x this.
+    search_turn_radius_margin: Annotated[float, Meta(ge=1.0, le=3.0)] = 1.05
+    # hybrid_astar: cost factor of reversing, and the cost (m) of each change of direction.
+    reverse_penalty: Annotated[float, Meta(ge=1.0, le=10.0)] = 1.5
+    direction_change_penalty_m: Annotated[float, Meta(ge=0.0, le=100.0)] = 3.0
 
 
 class PlanError(ValueError):
@@ -42,6 +66,15 @@ class StrategyInput:
     params: PlannerParams
     v_forward_mps: float  # speed limit on forward legs
     v_reverse_mps: float  # speed limit on reverse legs
+    world: Any = None  # the static world (world_view.PlannerWorld), None when the planner has none
+    avoid: list[Region] = field(default_factory=list)  # disks the rear axle keeps out of (a replan)
+    context: Any = None  # what the strategy's setup() returned for this world and vehicle
+    implement_width_m: float | None = None  # coverage: swath width
+    headland_m: float | None = None  # coverage: turning strip width
+    deadline: float = float("inf")  # time.monotonic() after which a search gives up
+
+    def out_of_time(self) -> bool:
+        return time.monotonic() > self.deadline
 
 
 @dataclass
@@ -56,6 +89,7 @@ class DensePath:
     direction: list[int] = field(default_factory=list)
     segment_id: list[int] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    stats: dict[str, float] = field(default_factory=dict)  # diagnostics: expanded_nodes, path_length_m, ...
 
 
 Strategy = Callable[[StrategyInput], DensePath]
