@@ -267,9 +267,9 @@ def write_part(path: Path, suite_text: str | None = None, generated_text: str | 
         head, rest = old.split(GENERATED_BEGIN, 1)
         block, tail = rest.split(GENERATED_END, 1)
         old_suite, old_generated = head + tail.lstrip("\n"), GENERATED_BEGIN + block + GENERATED_END
-    suite_part = (old_suite if suite_text is None else suite_text).rstrip("\n")
-    generated_part = old_generated if generated_text is None else generated_text
-    path.write_text(suite_part + ("\n\n" + generated_part if generated_part else "") + "\n")
+    parts = [(old_suite if suite_text is None else suite_text).strip("\n"),
+             old_generated if generated_text is None else generated_text]
+    path.write_text("\n\n".join(part for part in parts if part) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:

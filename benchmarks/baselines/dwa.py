@@ -6,7 +6,8 @@ Each 10 Hz cycle:
    (v, omega = v tan(delta) / L) at the acceleration limits, cut to the
    velocity limits (`dynamic_window`);
 2. a grid of n_v x n_omega samples in it, each rolled out as a unicycle with
-   constant (v, omega) over a fixed time horizon (`unicycle_rollouts`);
+   constant (v, omega) over a fixed time horizon (steps 2-4 are one compiled
+   pass, `benchmarks/baselines/dwa_kernel.py`);
 3. point-based obstacle evaluation: the vehicle's centre point on the SDF
    tile along each rollout; a rollout whose centre comes within the
    footprint's circumscribed radius of an obstacle (as far as the tile's
@@ -36,7 +37,8 @@ import msgspec
 import numpy as np
 from msgspec import Meta
 
-from benchmarks.baselines import REASON_BLOCKED, Approach, BaselinePlanner, Command, hit_cost, tile_values
+from benchmarks.baselines import REASON_BLOCKED, Approach, BaselinePlanner, Command, hit_cost
+from benchmarks.baselines.dwa_kernel import score_samples
 from benchmarks.interfaces import CycleInputs
 from common.schemas import PlannerStatus
 from common.vehicle import VehicleProfile
@@ -71,22 +73,6 @@ def steering_from_omega(v: float, omega: float, wheelbase_m: float, max_steer_ra
     return min(max(math.atan(wheelbase_m * omega / v), -max_steer_rad), max_steer_rad)
 
 
-def unicycle_rollouts(x: float, y: float, psi: float, v: np.ndarray, omega: np.ndarray, dt_s: float,
-                      n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Constant (v, omega) per sample; returns x, y, psi of shape (samples, n_steps + 1)."""
-    k = np.arange(n_steps + 1) * dt_s
-    heading = psi + omega[:, None] * k[None, :]
-    # Exact integration of the unicycle (straight line where omega = 0).
-    turning = np.abs(omega) > 1e-9
-    safe = np.where(turning, omega, 1.0)[:, None]
-    vx = v[:, None]
-    xs = np.where(turning[:, None], x + vx / safe * (np.sin(heading) - math.sin(psi)),
-                  x + vx * k[None, :] * math.cos(psi))
-    ys = np.where(turning[:, None], y - vx / safe * (np.cos(heading) - math.cos(psi)),
-                  y + vx * k[None, :] * math.sin(psi))
-    return xs, ys, heading
-
-
 class DwaPlanner(BaselinePlanner):
     name = "dwa"
 
@@ -119,26 +105,14 @@ class DwaPlanner(BaselinePlanner):
         ws = np.linspace(w_lo, w_hi, p.n_omega) if w_hi > w_lo else np.array([w_lo])
         vv, ww = (a.ravel() for a in np.meshgrid(vs, ws, indexing="ij"))
         n_steps = max(1, round(p.horizon_s / p.rollout_dt_s))
-        xs, ys, hs = unicycle_rollouts(s.x, s.y, s.psi, vv, ww, p.rollout_dt_s, n_steps)
-
-        # Point-based obstacle test: the footprint centre on the tile; Fox's admissible velocities.
-        cx = xs + self.centre_offset_m * np.cos(hs)
-        cy = ys + self.centre_offset_m * np.sin(hs)
-        cost = tile_values(inp.tile, cx, cy)
-        hit = (cost > self.hit) | (cost >= 1.0)
-        arc = vv[:, None] * (np.arange(n_steps + 1) * p.rollout_dt_s)[None, :]
-        hits = hit.any(axis=1)
-        dist = np.where(hits, arc[np.arange(arc.shape[0]), np.argmax(hit, axis=1)], np.inf)
-        admissible = vv <= np.sqrt(2.0 * dist * veh.hard_decel_mps2)
-        if not np.any(admissible & (vv > 0.0)):
+        tile = inp.tile
+        total = np.empty(vv.shape[0])
+        moving = score_samples(s.x, s.y, s.psi, vv, ww, p.rollout_dt_s, n_steps, self.centre_offset_m,
+                               np.ascontiguousarray(tile.data), tile.center_x, tile.center_y, tile.resolution_m,
+                               self.hit, veh.hard_decel_mps2, goal.x, goal.y, goal.psi, L, veh.max_speed_mps,
+                               p.w_goal, p.w_heading, p.w_clearance, p.w_velocity, total)
+        if not moving:
             return self.stop(inp, REASON_BLOCKED)
-
-        d_goal = np.hypot(xs[:, -1] - goal.x, ys[:, -1] - goal.y) / max(L, 1e-6)
-        dpsi = np.abs(np.arctan2(np.sin(hs[:, -1] - goal.psi), np.cos(hs[:, -1] - goal.psi))) / math.pi
-        clearance = np.minimum(cost.max(axis=1), 1.0)
-        velocity = 1.0 - vv / max(veh.max_speed_mps, 1e-6)
-        total = p.w_goal * d_goal + p.w_heading * dpsi + p.w_clearance * clearance + p.w_velocity * velocity
-        total = np.where(admissible, total, np.inf)
         best = int(np.argmin(total))
         v_star, w_star = float(vv[best]), float(ww[best])
         delta = (steering_from_omega(v_star, w_star, veh.wheelbase_m, veh.max_steer_rad)
