@@ -24,7 +24,6 @@ against the static raster; their gap is conservative by up to half a cell.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import msgspec
@@ -33,6 +32,7 @@ import numpy as np
 from common.schemas import Obstacle
 from common.vehicle import VehicleProfile
 from common.world import StaticMap
+from services.threat.core import kernels
 from services.threat.core.corridor import Corridor
 from services.threat.core.params import ThreatParams
 
@@ -63,22 +63,17 @@ def emergency_distance(speed_mps: float, vehicle: VehicleProfile, params: Threat
 
 def dynamic_findings(corridor: Corridor, speed_mps: float, obstacles: list[Obstacle],
                      params: ThreatParams) -> list[Finding]:
-    found: list[Finding] = []
-    for ob in obstacles:
-        if not (math.isfinite(ob.x) and math.isfinite(ob.y) and math.isfinite(ob.vx) and math.isfinite(ob.vy)):
-            continue
-        xs = np.array([ob.x, ob.x + ob.vx * params.prediction_s])
-        ys = np.array([ob.y, ob.y + ob.vy * params.prediction_s])
-        s, e = corridor.to_corridor(xs, ys)
-        inside = corridor.overlaps(s, e, ob.radius_m)
-        if not inside.any():
-            continue
-        gaps = corridor.gap(s, ob.radius_m)
-        i = int(np.argmin(np.where(inside, gaps, np.inf)))
-        heading = float(corridor.travel_heading(s[i]))
-        against = -(ob.vx * math.cos(heading) + ob.vy * math.sin(heading))
-        found.append(Finding(ob.id, float(gaps[i]), abs(speed_mps) + against, static=False))
-    return found
+    """The corridor obstacles among `obstacles` (non-finite ones skipped), in their order: one compiled pass
+    over all of them (kernels.corridor_disks)."""
+    if not obstacles:
+        return []
+    disks = np.array([(ob.x, ob.y, ob.vx, ob.vy, ob.radius_m) for ob in obstacles], dtype=np.float64)
+    gaps, closing = np.empty(len(obstacles)), np.empty(len(obstacles))
+    kernels.corridor_disks(disks, float(params.prediction_s), abs(float(speed_mps)), *corridor.arc(),
+                           float(corridor.lead_m), float(corridor.half_width_m), float(corridor.outer_extra_m),
+                           float(corridor.length_m), gaps, closing)
+    return [Finding(obstacles[i].id, float(gaps[i]), float(closing[i]), static=False)
+            for i in np.flatnonzero(~np.isnan(gaps)).tolist()]
 
 
 def static_finding(corridor: Corridor, speed_mps: float, static: StaticMap) -> Finding | None:

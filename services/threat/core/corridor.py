@@ -15,6 +15,13 @@ e in [-(half_width + outer_extra), half_width]; half_width = vehicle width / 2
 + margin; outer_extra is the off-tracking of the outer corners on an arc
 (the swept annulus of a rectangle about the turn centre). On an arc the
 length is capped below half a turn so that s stays unambiguous.
+
+The (s, e) mapping and the disk test run compiled (kernels.py,
+`corridor_coords`, `corridor_disks`): a disk reaches into the corridor when
+s +- radius overlaps [lead, lead + length] and e +- radius overlaps the
+e range; its gap is max(s - radius - lead, 0), the free travel from the
+leading edge; the travel direction at s is psi (+ pi in reverse) + kappa
+direction s.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.vehicle import VehicleProfile
+from services.threat.core import kernels
 
 STRAIGHT_KAPPA = 1e-4  # 1/m; below this the arc is a line (radius > 10 km)
 
@@ -62,17 +70,16 @@ class Corridor:
 
     def to_corridor(self, px, py) -> tuple[np.ndarray, np.ndarray]:
         """ENU points -> (s, e)."""
-        dx = np.asarray(px, dtype=float) - self.x
-        dy = np.asarray(py, dtype=float) - self.y
-        c, sn = math.cos(self.psi), math.sin(self.psi)
-        lx = c * dx + sn * dy  # vehicle frame: x forward, y left
-        ly = -sn * dx + c * dy
-        if self.straight:
-            return self.direction * lx, ly
-        k = self.kappa
-        sigma = np.arctan2(k * lx, 1.0 - k * ly) / k  # signed rear-axle travel
-        e = 1.0 / abs(k) - np.hypot(lx, ly - 1.0 / k)
-        return self.direction * sigma, e
+        px, py = np.broadcast_arrays(np.asarray(px, dtype=np.float64), np.asarray(py, dtype=np.float64))
+        s, e = np.empty(px.shape), np.empty(px.shape)
+        kernels.to_corridor_into(np.ascontiguousarray(px).reshape(-1), np.ascontiguousarray(py).reshape(-1),
+                                 *self.arc(), s.reshape(-1), e.reshape(-1))
+        return s, e
+
+    def arc(self) -> tuple[float, float, float, float, int, bool]:
+        """x, y, psi, kappa, direction, straight: the kernels' arguments for the rear axle's arc (typed as
+        `kernels.warm_up` compiled them)."""
+        return float(self.x), float(self.y), float(self.psi), float(self.kappa), int(self.direction), self.straight
 
     def to_world(self, s, e) -> tuple[np.ndarray, np.ndarray]:
         """(s, e) -> ENU points."""
@@ -89,23 +96,6 @@ class Corridor:
             ly = (1.0 - np.cos(th)) / k + e * side * np.cos(th)
         c, sn = math.cos(self.psi), math.sin(self.psi)
         return self.x + c * lx - sn * ly, self.y + sn * lx + c * ly
-
-    def travel_heading(self, s) -> np.ndarray:
-        """ENU direction of travel where the rear axle is at corridor position s."""
-        base = self.psi + (math.pi if self.direction < 0 else 0.0)
-        return base + self.kappa * self.direction * np.asarray(s, dtype=float)
-
-    def overlaps(self, s, e, radius_m) -> np.ndarray:
-        """Disks at (s, e) reaching into the corridor ahead of the leading edge."""
-        s = np.asarray(s, dtype=float)
-        e = np.asarray(e, dtype=float)
-        along = (s + radius_m >= self.lead_m) & (s - radius_m <= self.lead_m + self.length_m)
-        across = (e - radius_m <= self.half_width_m) & (e + radius_m >= -(self.half_width_m + self.outer_extra_m))
-        return along & across
-
-    def gap(self, s, radius_m) -> np.ndarray:
-        """Free travel from the leading edge to a disk at s (0 if it already touches)."""
-        return np.maximum(np.asarray(s, dtype=float) - radius_m - self.lead_m, 0.0)
 
     def sample_grid(self, step_m: float) -> tuple[np.ndarray, np.ndarray]:
         """(s, e) of a grid covering the corridor, s rows ascending, edges included."""

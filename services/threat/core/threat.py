@@ -1,8 +1,9 @@
 """The threat core: static world prepared once, then one pure step per cycle.
 
 `ThreatCore` holds only what never changes (static raster, its cost field,
-vehicle, parameters). The per-vehicle evolving state is `ThreatState`, passed
-in and returned, so a replay with the same inputs and times gives the same
+vehicle, parameters); building one compiles the kernels (kernels.py), so no
+cycle compiles. The per-vehicle evolving state is `ThreatState`, passed in
+and returned, so a replay with the same inputs and times gives the same
 outputs.
 """
 
@@ -22,6 +23,7 @@ from services.threat.core.assessment import (
     evaluate,
     static_finding,
 )
+from services.threat.core import kernels
 from services.threat.core.corridor import Corridor
 from services.threat.core.params import ThreatParams, TileSpec
 from services.threat.core.tile import build_tile, static_cost_field
@@ -41,6 +43,7 @@ class ThreatCore:
         self.params = params
         self.static = static
         self.static_cost = static_cost_field(static, spec.inflation_m)
+        kernels.warm_up()  # no compilation ever happens inside a cycle
 
     @classmethod
     def from_world(cls, world: World, vehicle: VehicleProfile, spec: TileSpec,

@@ -12,16 +12,18 @@ cropped per cycle; their boundary distance is the centre-to-centre distance
 to the nearest occupied cell minus half a cell (the occupied cell's near edge).
 Dynamic obstacles are disks stamped exactly (d = |p - c| - radius), each only
 within its bounding box, by taking the maximum with what is there.
+
+Per cycle the crop and the disks are one compiled pass (kernels.py), the
+same arithmetic as the formulas here.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
 from common.schemas import Obstacle
 from common.world import StaticMap
+from services.threat.core import kernels
 from services.threat.core.params import TileSpec
 
 
@@ -60,25 +62,21 @@ def cell_centre(spec: TileSpec, cx: float, cy: float, row, col) -> tuple[np.ndar
 
 
 def stamp_disk(tile: np.ndarray, spec: TileSpec, cx: float, cy: float, ox: float, oy: float, radius_m: float) -> None:
-    """Max a disk obstacle (radius + inflation fall-off) into `tile`, in place, within its bounding box."""
-    reach = radius_m + spec.inflation_m
-    r0, c0 = cell_of(spec, cx, cy, ox - reach, oy + reach)
-    r1, c1 = cell_of(spec, cx, cy, ox + reach, oy - reach)
-    r0, c0 = max(int(r0), 0), max(int(c0), 0)
-    r1, c1 = min(int(r1) + 1, spec.rows), min(int(c1) + 1, spec.cols)
-    if r0 >= r1 or c0 >= c1:
-        return  # entirely off the tile
-    xs, ys = cell_centre(spec, cx, cy, np.arange(r0, r1)[:, None], np.arange(c0, c1)[None, :])
-    d = np.hypot(xs - ox, ys - oy) - radius_m
-    patch = tile[r0:r1, c0:c1]
-    np.maximum(patch, inflation_cost(d, spec.inflation_m).astype(np.float32), out=patch)
+    """Max a disk obstacle (radius + inflation fall-off) into `tile` (float32, C order), in place, within its
+    bounding box."""
+    kernels.stamp_disk_into(tile, float(cx), float(cy), float(spec.resolution_m), float(spec.inflation_m),
+                            float(ox), float(oy), float(radius_m))
+
+
+def obstacle_disks(obstacles: list[Obstacle]) -> np.ndarray:
+    """(n, 3) float64 x, y, radius of the perceived obstacles: what crosses into the kernel."""
+    return np.array([(ob.x, ob.y, ob.radius_m) for ob in obstacles], dtype=np.float64).reshape(-1, 3)
 
 
 def build_tile(static: StaticMap, static_cost: np.ndarray, spec: TileSpec, cx: float, cy: float,
                obstacles: list[Obstacle]) -> np.ndarray:
-    """The float32 (rows, cols) tile centred on (cx, cy): static crop, then dynamic disks."""
-    tile = static.window(static_cost, cx, cy, spec.rows, spec.cols, spec.resolution_m, fill=1.0)
-    for ob in obstacles:
-        if math.isfinite(ob.x) and math.isfinite(ob.y) and math.isfinite(ob.radius_m):
-            stamp_disk(tile, spec, cx, cy, ob.x, ob.y, ob.radius_m)
+    """The float32 (rows, cols) tile centred on (cx, cy): static crop (off the raster 1.0), then the finite disks."""
+    tile = np.empty((spec.rows, spec.cols), dtype=np.float32)
+    kernels.build_tile_into(static_cost, static.west_x, static.north_y, static.resolution_m, float(cx), float(cy),
+                            float(spec.resolution_m), float(spec.inflation_m), obstacle_disks(obstacles), tile)
     return tile
