@@ -37,6 +37,14 @@ def footprint_samples(vehicle: VehicleProfile, spacing_m: float) -> np.ndarray:
     return np.column_stack([gx.ravel(), gy.ravel()])
 
 
+def outline_samples(vehicle: VehicleProfile, spacing_m: float) -> np.ndarray:
+    """The points of footprint_samples on the rectangle's outline (the same points, fewer)."""
+    pts = footprint_samples(vehicle, spacing_m)
+    edge = (np.isclose(pts[:, 0], pts[:, 0].min()) | np.isclose(pts[:, 0], pts[:, 0].max())
+            | np.isclose(pts[:, 1], pts[:, 1].min()) | np.isclose(pts[:, 1], pts[:, 1].max()))
+    return pts[edge]
+
+
 def footprint_clearance(static: StaticMap, vehicle: VehicleProfile, x, y, psi) -> np.ndarray:
     """Smallest clearance of the footprint at each pose (arrays of poses)."""
     x, y, psi = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, y, psi))
@@ -45,18 +53,3 @@ def footprint_clearance(static: StaticMap, vehicle: VehicleProfile, x, y, psi) -
     wx = x[:, None] + c * pts[None, :, 0] - s * pts[None, :, 1]
     wy = y[:, None] + s * pts[None, :, 0] + c * pts[None, :, 1]
     return clearance(static, wx, wy).min(axis=1)
-
-
-def covering_circles(vehicle: VehicleProfile, n: int | None = None) -> tuple[np.ndarray, float]:
-    """Centres (rear-axle frame, on the long axis) and the radius of n circles covering the footprint.
-
-    n defaults to the fewest circles that overhang the sides by at most 15 % of the half-width.
-    """
-    half_w = vehicle.width_m / 2
-    if n is None:
-        n = 1
-        while math.hypot(vehicle.length_m / (2 * n), half_w) > 1.15 * half_w:
-            n += 1
-    piece = vehicle.length_m / n
-    centres = -vehicle.rear_overhang_m + piece * (np.arange(n) + 0.5)
-    return centres, math.hypot(piece / 2, half_w)

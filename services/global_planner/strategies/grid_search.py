@@ -1,0 +1,52 @@
+"""Grid Dijkstra for the hybrid A* heuristic (numba: one small kernel, cached on disk)."""
+
+from __future__ import annotations
+
+import heapq
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True, nogil=True)
+def cost_to_go(free, goal_row, goal_col, cell_m):  # pragma: no cover - compiled
+    """8-connected shortest distance (m) from every free cell to the goal cell; inf where unreachable."""
+    rows, cols = free.shape
+    dist = np.full((rows, cols), np.inf)
+    dist[goal_row, goal_col] = 0.0
+    heap = [(0.0, goal_row * cols + goal_col)]
+    drs = np.array([-1, -1, -1, 0, 0, 1, 1, 1])
+    dcs = np.array([-1, 0, 1, -1, 1, -1, 0, 1])
+    diag = cell_m * np.sqrt(2.0)
+    while len(heap) > 0:
+        d, idx = heapq.heappop(heap)
+        r = idx // cols
+        c = idx - r * cols
+        if d > dist[r, c]:
+            continue
+        for k in range(8):
+            rr = r + drs[k]
+            cc = c + dcs[k]
+            if rr < 0 or rr >= rows or cc < 0 or cc >= cols or not free[rr, cc]:
+                continue
+            nd = d + (diag if drs[k] != 0 and dcs[k] != 0 else cell_m)
+            if nd < dist[rr, cc]:
+                dist[rr, cc] = nd
+                heapq.heappush(heap, (nd, rr * cols + cc))
+    return dist
+
+
+@numba.njit(cache=True, nogil=True)
+def rows_free(free, west_x, north_y, res, px, py):  # pragma: no cover - compiled
+    """Per row of the (k, m) point arrays: every point on a free cell (off the raster is not free)."""
+    rows, cols = free.shape
+    k, m = px.shape
+    out = np.ones(k, dtype=np.bool_)
+    for i in range(k):
+        for j in range(m):
+            c = np.floor((px[i, j] - west_x) / res)
+            r = np.floor((north_y - py[i, j]) / res)
+            if r < 0 or r >= rows or c < 0 or c >= cols or not free[int(r), int(c)]:
+                out[i] = False
+                break
+    return out

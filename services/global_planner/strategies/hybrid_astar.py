@@ -1,0 +1,386 @@
+"""The `hybrid_astar` strategy: a search over the world raster with the vehicle's motion primitives.
+
+Per leg (start -> each waypoint in turn; a waypoint without `psi` is reached
+heading along the line from the previous pose):
+
+- **State and primitives.** A node is a rear-axle pose (continuous x, y; the
+  heading on a lattice of `n_bins` headings offset by the start heading). Six
+  primitives (left, straight, right at the search radius = min turning radius x
+  `search_turn_radius_margin`; forward and, when the vehicle can, reverse) each
+  run one heading bin of arc (length R x 2 pi / n_bins), so headings stay on the
+  lattice and the sampled collision points of every (bin, primitive) are
+  precomputed per leg. Duplicate detection on (x, y, heading bin) cells of one
+  primitive length.
+- **Costs.** Length, x `reverse_penalty` in reverse, + `direction_change_penalty_m`
+  per change of direction, + a little for steering and for changing it.
+- **Collisions.** The footprint's outline is sampled at the validator's
+  points (footprint.outline_samples) every raster cell along each primitive;
+  each point must lie on the per-world free map (`setup`: the cells whose
+  clearance is at least the margin, validate.py's criterion). An obstacle can
+  only get inside the outline by crossing it, and the start is checked whole,
+  so the densified path passes validate.py's full footprint check (which the
+  core runs on every plan). Circles on the long axis were tried first: they
+  overhang the ends of a car by half a metre, which shuts a bay whose back wall
+  is 0.5 m behind the bumper. The rear axle keeps out of the avoid regions.
+- **Heuristic.** max(Euclidean distance, an 8-connected Dijkstra distance to the
+  goal on a coarse grid of cells a disk of the footprint's inscribed radius
+  fits), the latter computed per leg (grid_search.py). A start the Dijkstra
+  cannot reach is refused at once as unreachable.
+- **Analytic expansion.** Ever more often as the goal nears, the Reeds-Shepp
+  words (reeds_shepp.py) from the node to the exact goal pose are
+  collision-checked, shortest first; the first clear one ends the search.
+- **Smoothing.** Within each run of one direction, a chain of primitives is
+  replaced by a shorter single-direction Reeds-Shepp word between two of its
+  poses when that word is collision-free (checked the same way), so the
+  curvature stays within the limit and the path stays clear.
+
+It gives up (PlanError, the reason names it) on a start or goal inside an
+obstacle, an unreachable goal, or the time budget / expansion cap spent.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from common.vehicle import VehicleProfile
+from common.world import StaticMap
+from services.global_planner.footprint import footprint_clearance, outline_samples
+from services.global_planner.strategies import reeds_shepp
+from services.global_planner.strategies.base import DensePath, PlanError, PlannerParams, StrategyInput
+from services.global_planner.strategies.grid_search import cost_to_go, rows_free
+from services.global_planner.strategies.pieces import Piece, densify, sample_poses, total_length, wrap
+from services.global_planner.validate import validation_resolution
+
+NAME = "hybrid_astar"
+SEES_WORLD = True
+
+_STEER_COST = 0.05  # per metre of turning, and per change of steering: prefers straight, calm paths
+_ANALYTIC_SPACING = 2.0  # try the analytic expansion every h / (this x primitive length) expansions ...
+_ANALYTIC_MAX_INTERVAL = 16  # ... but at least this often
+_ANALYTIC_WORDS = 2  # the shortest this many Reeds-Shepp words are checked per attempt
+_H_WEIGHT = 1.3  # heuristic weight (> 1: fewer expansions, paths a little longer)
+
+
+@dataclass(frozen=True)
+class Context:
+    """What one world and vehicle need: the raster, its inflated map, the lattice, the coarse heuristic grid."""
+
+    static: StaticMap
+    free: np.ndarray  # cells an outline point may occupy (clearance >= margin)
+    outline: np.ndarray  # (n, 2) footprint outline points, rear-axle frame
+    radius: float  # the search's turning radius
+    n_bins: int
+    step: float  # primitive length
+    coarse_free: np.ndarray  # heuristic grid: a disk of the inscribed radius fits
+    coarse_cell: float
+    coarse_west: float
+    coarse_north: float
+    can_reverse: bool
+
+
+def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> Context:
+    res = validation_resolution(vehicle)
+    static = world.raster(res)
+    outline = outline_samples(vehicle, res)
+    radius = vehicle.min_turn_radius_m * params.search_turn_radius_margin
+    free = static.distance_m - math.sqrt(0.5) * res >= params.clearance_margin_m + check_slack(outline, res, radius)
+    step_wanted = max(2.0 * res, 0.1)
+    n_bins = int(min(max(round(2 * math.pi * radius / step_wanted), 16), 72))
+    step = radius * 2 * math.pi / n_bins
+    cell = step
+    rows, cols = static.shape
+    height, width = rows * res, cols * res
+    c_rows, c_cols = int(math.ceil(height / cell)), int(math.ceil(width / cell))
+    xs = static.west_x + (np.arange(c_cols) + 0.5) * cell
+    ys = static.north_y - (np.arange(c_rows) + 0.5) * cell
+    r_idx, c_idx = static.cell_of(np.repeat(xs[None, :], c_rows, 0), np.repeat(ys[:, None], c_cols, 1))
+    dist = static.distance_m[np.clip(r_idx, 0, rows - 1), np.clip(c_idx, 0, cols - 1)]
+    inscribed = min(vehicle.width_m / 2, vehicle.rear_overhang_m, vehicle.front_m)
+    slack = cell * math.sqrt(0.5) + res * math.sqrt(2.0)  # a relaxation: never blocks a pose the search allows
+    coarse_free = dist >= inscribed + params.clearance_margin_m - slack
+    return Context(static=static, free=free, outline=outline, radius=radius, n_bins=n_bins, step=step,
+                   coarse_free=coarse_free, coarse_cell=cell, coarse_west=static.west_x,
+                   coarse_north=static.north_y, can_reverse=vehicle.max_reverse_speed_mps > 0.0)
+
+
+def check_slack(outline: np.ndarray, res: float, radius: float) -> float:
+    """How much nearer the world a point the validator checks may be than the nearest point the search checked.
+
+    The search checks outline points at poses every `res` along its arcs; a point of a pose between two of
+    them is within (res / 2)(1 + r / R) of a checked one (r: the outline's farthest point from the rear
+    axle), and two points that close may read distances up to one cell diagonal further apart.
+    """
+    r_far = float(np.hypot(outline[:, 0], outline[:, 1]).max())
+    return 0.5 * res * (1.0 + r_far / radius) + math.sqrt(2.0) * res
+
+
+def plan(inp: StrategyInput) -> DensePath:
+    ctx: Context = inp.context
+    if inp.start.psi is None:
+        raise PlanError("start.psi is needed: the search starts from a pose")
+    pose = (inp.start.x, inp.start.y, inp.start.psi)
+    pieces: list[Piece] = []
+    stats = {"expanded_nodes": 0.0, "analytic_attempts": 0.0}
+    for i, w in enumerate(inp.waypoints):
+        psi = w.psi if w.psi is not None else math.atan2(w.y - pose[1], w.x - pose[0])
+        goal = (w.x, w.y, psi)
+        if math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < 1e-6 and abs(wrap(goal[2] - pose[2])) < 1e-6:
+            continue
+        leg = _Leg(ctx, inp, pose, goal, f"waypoints[{i}]", stats)
+        pieces += leg.smooth(leg.search())
+        pose = goal
+    if not pieces:
+        raise PlanError("every waypoint is the start pose: nothing to plan")
+    out = densify(pieces, inp.v_forward_mps, inp.v_reverse_mps, inp.params.max_spacing_m)
+    out.stats.update(stats)
+    out.stats["direction_changes"] = float(sum(a != b for a, b in zip(out.direction, out.direction[1:])))
+    return out
+
+
+class _Leg:
+    """One search from a pose to a goal pose."""
+
+    def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict) -> None:
+        self.ctx, self.inp, self.start, self.goal, self.stats = ctx, inp, start, goal, stats
+        self.goal_name = goal_name
+        self.avoid = np.array([(r.x, r.y, r.radius_m) for r in inp.avoid], dtype=float).reshape(-1, 3)
+        self._check_pose("start", start)
+        self._check_pose(goal_name, goal)
+        self.h_grid = self._heuristic_grid()
+
+    # -- checks --------------------------------------------------------------------------------
+    def _check_pose(self, name: str, pose) -> None:
+        margin = self.inp.params.clearance_margin_m
+        clear = float(footprint_clearance(self.ctx.static, self.inp.vehicle, [pose[0]], [pose[1]], [pose[2]])[0])
+        where = f"({pose[0]:.2f}, {pose[1]:.2f}, psi {pose[2]:.2f})"
+        if clear < 0.0:
+            raise PlanError(f"{name} {where} is inside an obstacle: the footprint overlaps the world")
+        if clear < margin:
+            raise PlanError(f"{name} {where}: the footprint is {max(clear, 0.0):.2f} m from an obstacle, "
+                            f"less than clearance_margin_m={margin}")
+        if not self._axle_clear(np.array([pose[0]]), np.array([pose[1]])).all():
+            raise PlanError(f"{name} {where} lies in a region to avoid")
+        if not self.poses_clear(np.array([pose[0]]), np.array([pose[1]]), np.array([pose[2]])):
+            slack = check_slack(self.ctx.outline, self.ctx.static.resolution_m, self.ctx.radius)
+            raise PlanError(f"{name} {where}: the footprint is {clear:.2f} m from an obstacle; the search needs "
+                            f"clearance_margin_m + {slack:.2f} m (its check spacing) to reach it")
+
+    def _axle_clear(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        if not len(self.avoid):
+            return np.ones(np.shape(x), dtype=bool)
+        ok = np.ones(np.shape(x), dtype=bool)
+        for ax, ay, r in self.avoid:
+            ok &= (x - ax) ** 2 + (y - ay) ** 2 >= r * r
+        return ok
+
+    def _points_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Per row of (k, m) point arrays: all on the free map."""
+        s = self.ctx.static
+        return rows_free(self.ctx.free, s.west_x, s.north_y, s.resolution_m,
+                         np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float))
+
+    def poses_clear(self, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> bool:
+        ox, oy = self.ctx.outline[:, 0], self.ctx.outline[:, 1]
+        c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+        px = x[:, None] + c * ox - s * oy
+        py = y[:, None] + s * ox + c * oy
+        return bool(self._axle_clear(x, y).all() and self._points_free(px.reshape(1, -1), py.reshape(1, -1))[0])
+
+    def pieces_clear(self, pieces: list[Piece]) -> bool:
+        # Coarse first: most candidate connections hit something, and a few poses show it.
+        x, y, psi = sample_poses(pieces, max(0.5, 4 * self.ctx.static.resolution_m))
+        if not self.poses_clear(x, y, psi):
+            return False
+        x, y, psi = sample_poses(pieces, self.ctx.static.resolution_m)
+        return self.poses_clear(x, y, psi)
+
+    # -- heuristic -----------------------------------------------------------------------------
+    def _coarse_cell(self, x, y):
+        c = self.ctx
+        col = np.floor((np.asarray(x) - c.coarse_west) / c.coarse_cell).astype(np.int64)
+        row = np.floor((c.coarse_north - np.asarray(y)) / c.coarse_cell).astype(np.int64)
+        return row, col
+
+    def _heuristic_grid(self) -> np.ndarray:
+        c = self.ctx
+        free = c.coarse_free.copy()
+        rows, cols = free.shape
+        if len(self.avoid):
+            xs = c.coarse_west + (np.arange(cols) + 0.5) * c.coarse_cell
+            ys = c.coarse_north - (np.arange(rows) + 0.5) * c.coarse_cell
+            for ax, ay, r in self.avoid:
+                inner = max(r - c.coarse_cell * math.sqrt(0.5), 0.0)
+                free &= (xs[None, :] - ax) ** 2 + (ys[:, None] - ay) ** 2 >= inner * inner
+        gr, gc = (int(v) for v in self._coarse_cell(self.goal[0], self.goal[1]))
+        sr, sc = (int(v) for v in self._coarse_cell(self.start[0], self.start[1]))
+        if not (0 <= gr < rows and 0 <= gc < cols and 0 <= sr < rows and 0 <= sc < cols):
+            raise PlanError(f"{self.goal_name} or the start lies outside the world's bounds")
+        free[gr, gc] = free[sr, sc] = True  # both poses were checked exactly
+        grid = cost_to_go(free, gr, gc, c.coarse_cell)
+        if not math.isfinite(grid[sr, sc]):
+            raise PlanError(f"{self.goal_name} ({self.goal[0]:.2f}, {self.goal[1]:.2f}) is unreachable: no way round "
+                            "the obstacles is wide enough for the vehicle")
+        return grid
+
+    def h(self, x: float, y: float) -> float:
+        c = self.ctx
+        rows, cols = self.h_grid.shape
+        row = min(max(int(math.floor((c.coarse_north - y) / c.coarse_cell)), 0), rows - 1)
+        col = min(max(int(math.floor((x - c.coarse_west) / c.coarse_cell)), 0), cols - 1)
+        return max(float(self.h_grid[row, col]), math.hypot(self.goal[0] - x, self.goal[1] - y))
+
+    # -- search ----------------------------------------------------------------------------------
+    def search(self) -> list[Piece]:
+        c, p = self.ctx, self.inp.params
+        theta0, n_bins, step = self.start[2], c.n_bins, c.step
+        k = 1.0 / c.radius
+        prims = [(k, 1), (0.0, 1), (-k, 1)] + ([(k, -1), (0.0, -1), (-k, -1)] if c.can_reverse else [])
+        thetas = theta0 + 2 * math.pi * np.arange(n_bins) / n_bins
+        n_samples = max(int(math.ceil(step / c.static.resolution_m)), 1)
+        s = step * np.arange(1, n_samples + 1) / n_samples
+        # (bin, primitive, sample) poses relative to the node's position
+        rel = np.empty((n_bins, len(prims), 3, n_samples))
+        for j, (curv, d) in enumerate(prims):
+            psi = thetas[:, None] + d * curv * s[None, :]
+            if curv == 0.0:
+                rel[:, j, 0] = d * s[None, :] * np.cos(thetas)[:, None]
+                rel[:, j, 1] = d * s[None, :] * np.sin(thetas)[:, None]
+            else:
+                rel[:, j, 0] = (np.sin(psi) - np.sin(thetas)[:, None]) / curv
+                rel[:, j, 1] = -(np.cos(psi) - np.cos(thetas)[:, None]) / curv
+            rel[:, j, 2] = psi
+        ox, oy = c.outline[:, 0], c.outline[:, 1]
+        cos_r, sin_r = np.cos(rel[:, :, 2, :, None]), np.sin(rel[:, :, 2, :, None])
+        shape = (n_bins, len(prims), -1)  # (bin, primitive, sample x outline point)
+        cent_x = (rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape)
+        cent_y = (rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape)
+        bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
+        prim_cost = [step * (p.reverse_penalty if d < 0 else 1.0) + (_STEER_COST * step if curv else 0.0)
+                     for curv, d in prims]
+        xs, ys, bins, dirs, curvs, parents = [self.start[0]], [self.start[1]], [0], [0], [0.0], [-1]
+        g_of = [0.0]
+        cell = c.coarse_cell
+        best: dict[tuple[int, int, int], float] = {}
+        closed: set[tuple[int, int, int]] = set()
+        heap = [(self.h(*self.start[:2]), 0, 0)]
+        counter = 1
+        expanded = 0
+        while heap:
+            _, _, node = heapq.heappop(heap)
+            x, y, b = xs[node], ys[node], bins[node]
+            key = (int(math.floor(x / cell)), int(math.floor(y / cell)), b)
+            if key in closed:
+                continue
+            closed.add(key)
+            expanded += 1
+            if expanded % 64 == 0 and self.inp.out_of_time():
+                self._give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
+            if expanded > p.max_expansions:
+                self._give_up(expanded, f"max_expansions={p.max_expansions} reached")
+            hx = self.h(x, y)
+            interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
+            if expanded % interval == 0:
+                tail = self._analytic((x, y, float(thetas[b])))
+                if tail is not None:
+                    self.stats["expanded_nodes"] += expanded
+                    return self._chain(node, xs, ys, bins, dirs, curvs, parents, thetas) + tail
+            ok = self._points_free(x + cent_x[b], y + cent_y[b])
+            if len(self.avoid):
+                ok &= self._axle_clear(x + rel[b, :, 0], y + rel[b, :, 1]).all(axis=1)
+            for j in np.flatnonzero(ok):
+                curv, d = prims[j]
+                nx, ny = x + rel[b, j, 0, -1], y + rel[b, j, 1, -1]
+                nb = (b + bin_step[j]) % n_bins
+                nkey = (int(math.floor(nx / cell)), int(math.floor(ny / cell)), nb)
+                if nkey in closed:
+                    continue
+                g = g_of[node] + prim_cost[j]
+                if dirs[node] != 0 and dirs[node] != d:
+                    g += p.direction_change_penalty_m
+                if curvs[node] != curv and dirs[node] != 0:
+                    g += _STEER_COST * step
+                if g >= best.get(nkey, math.inf):
+                    continue
+                hn = self.h(nx, ny)
+                if not math.isfinite(hn):
+                    continue
+                best[nkey] = g
+                xs.append(float(nx))
+                ys.append(float(ny))
+                bins.append(nb)
+                dirs.append(d)
+                curvs.append(curv)
+                parents.append(node)
+                g_of.append(g)
+                heapq.heappush(heap, (g + _H_WEIGHT * hn, counter, len(xs) - 1))
+                counter += 1
+        self._give_up(expanded, "every pose reachable from the start was searched", unreachable=True)
+
+    def _give_up(self, expanded: int, why: str, unreachable: bool = False):
+        self.stats["expanded_nodes"] += expanded
+        g = self.goal
+        what = "is unreachable" if unreachable else "was not reached"
+        err = PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}, psi {g[2]:.2f}) {what}: {why} "
+                        f"({expanded} nodes expanded)")
+        err.stats = dict(self.stats)
+        raise err
+
+    def _analytic(self, pose) -> list[Piece] | None:
+        self.stats["analytic_attempts"] += 1
+        for pieces in reeds_shepp.connections(pose, self.goal, self.ctx.radius,
+                                              forward_only=not self.ctx.can_reverse, limit=_ANALYTIC_WORDS):
+            if self.pieces_clear(pieces):
+                return pieces
+        return None
+
+    def _chain(self, node, xs, ys, bins, dirs, curvs, parents, thetas) -> list[Piece]:
+        out = []
+        while parents[node] >= 0:
+            par = parents[node]
+            out.append(Piece(xs[par], ys[par], float(thetas[bins[par]]), self.ctx.step, curvs[node], dirs[node]))
+            node = par
+        return out[::-1]
+
+    # -- smoothing ---------------------------------------------------------------------------------
+    def smooth(self, pieces: list[Piece]) -> list[Piece]:
+        """Shortcut runs of one direction with shorter clear single-direction Reeds-Shepp words."""
+        out: list[Piece] = []
+        i = 0
+        while i < len(pieces):
+            j = i
+            while j + 1 < len(pieces) and pieces[j + 1].direction == pieces[i].direction:
+                j += 1
+            out += self._shortcut(pieces[i:j + 1])
+            i = j + 1
+        return out
+
+    def _shortcut(self, run: list[Piece]) -> list[Piece]:
+        d = run[0].direction
+        poses = [(p.x, p.y, p.psi) for p in run] + [run[-1].end()]
+        out: list[Piece] = []
+        i, n = 0, len(run)
+        while i < n:
+            replaced = False
+            gap = n - i
+            while gap >= 2 and not self.inp.out_of_time():
+                j = i + gap
+                original = total_length(run[i:j])
+                for cand in reeds_shepp.connections(poses[i], poses[j], self.ctx.radius, limit=3):
+                    if all(p.direction == d for p in cand) and total_length(cand) < original - 1e-6 \
+                            and self.pieces_clear(cand):
+                        out += cand
+                        i, replaced = j, True
+                        break
+                if replaced:
+                    break
+                gap //= 2
+            if not replaced:
+                out.append(run[i])
+                i += 1
+        return out
+
+
