@@ -40,9 +40,9 @@ from benchmarks.planners import make_planner
 from common.scenario import Scenario
 from common.schemas import EmergencyBrake, GlobalPath, PlannerCommand, PlannerStatus
 from services.global_planner.node import GlobalPlannerNode
-from services.local_planner.core import PathIn, ThreatIn
+from services.local_planner.core import PathIn
 from services.local_planner.node import Snapshot
-from services.local_planner.wire import path_in, state_in, threat_in, tile_in
+from services.local_planner.wire import path_in
 from services.mission_manager.core import COMPLETED, FAILED, MissionParams, Tick
 from services.mission_manager.node import MissionNode, plan_request, plan_result, scenario_mission
 from services.threat.core import ThreatCore
@@ -160,9 +160,7 @@ class ClosedLoop:
         snap = Snapshot(state=self.state_msg, path=path, sdf=sdf, threat=threat.assessment, command=command,
                         ebrake=self.ebrake_msg)
         inp = CycleInputs(
-            snapshot=snap, cycle_ns=self.now_ns, state=state_in(self.state_msg), path=self.path_core,
-            route_id=path.route_id if path is not None else "", tile=tile_in(sdf),
-            threat=threat_in(threat.assessment) if threat.assessment is not None else ThreatIn(),
+            snapshot=snap, cycle_ns=self.now_ns, path=self.path_core, route_id=path.route_id if path is not None else "",
             emergency=self.ebrake_active, active=command.active, context=command.context,
         )
         t0 = time.perf_counter_ns()

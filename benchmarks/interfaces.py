@@ -8,11 +8,13 @@ The registry of planners by name is `benchmarks.planners`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Protocol
 
 from common.schemas import EmergencyBrake, PlannerStatus, VehicleState
 from services.local_planner.core import PathIn, ThreatIn, TileIn, VehicleStateIn
 from services.local_planner.node import Snapshot
+from services.local_planner.wire import state_in, threat_in, tile_in
 from services.vehicle_sim.core import TrajectoryLike
 
 
@@ -22,15 +24,26 @@ class CycleInputs:
 
     snapshot: Snapshot  # what the local planner shell would hand its node (ages 0: lockstep is never stale)
     cycle_ns: int
-    # Core forms (services/local_planner/wire.py), for planners that are not steerstack's node:
-    state: VehicleStateIn
-    path: PathIn | None
+    path: PathIn | None  # the core form of snapshot.path (converted once per plan, not per cycle)
     route_id: str
-    tile: TileIn
-    threat: ThreatIn
     emergency: bool  # the e-brake flag (threat service)
     active: bool  # the mission manager's planner command
     context: str
+
+    # Core forms (services/local_planner/wire.py) for planners that are not steerstack's node, converted only
+    # when one asks (steerstack's node converts the snapshot itself).
+    @cached_property
+    def state(self) -> VehicleStateIn:
+        return state_in(self.snapshot.state)
+
+    @cached_property
+    def tile(self) -> TileIn:
+        return tile_in(self.snapshot.sdf)
+
+    @cached_property
+    def threat(self) -> ThreatIn:
+        assessment = self.snapshot.threat
+        return threat_in(assessment) if assessment is not None else ThreatIn()
 
 
 class LocalPlanner(Protocol):
