@@ -68,8 +68,14 @@ def headline_rows(results: Sequence[Result], traces: Sequence[RunTrace]) -> list
             _f(_mean(m.time_s for m in completed), 1),
             _f(float(np.percentile(cycles, 50)) if cycles.size else None),
             _f(float(np.percentile(cycles, 99)) if cycles.size else None),
+            _slowest(rs),
         ])
     return rows
+
+
+def _slowest(rs: Sequence[Result]) -> str:
+    m = min(rs, key=lambda r: r.metrics.real_time_factor).metrics
+    return f"{m.real_time_factor:.1f}x ({m.scenario} seed {m.seed})"
 
 
 def scenario_rows(results: Sequence[Result]) -> list[list[str]]:
@@ -129,7 +135,7 @@ def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, co
         _table(["planner", "success (pass)", "completed", "runs with collision", "min clearance m",
                 "mean RMS deviation m", "mean terminal error m (truth)", "mean terminal error m (estimate)",
                 "mean localization error at rest m", "mean terminal heading rad", "false completions",
-                "mean time s (completed)", "cycle p50 ms", "cycle p99 ms"],
+                "mean time s (completed)", "cycle p50 ms", "cycle p99 ms", "slowest run (real time)"],
                headline_rows(results, traces)),
         "",
         "Terminal error and time are over completed runs; RMS deviation over every run that drove a route. "
@@ -142,8 +148,8 @@ def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, co
         "",
         f"Evaluator real-time factor: **{real_time_factor(traces):.1f}x** ({sim_s:.0f} s simulated in {wall_s:.0f} s "
         "wall summed over runs, including the threat tiles, the vehicle's exact collision geometry and the "
-        f"metrics' trace recording); per run (simulated / that run's wall time) the slowest is "
-        f"{_worst_rtf_text(results)}.",
+        "metrics' trace recording). Per run (its simulated over its own wall time): every run in the last table, "
+        "the slowest per planner in the headline.",
         "",
         "## Per scenario",
         "",
@@ -160,22 +166,16 @@ def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, co
         "",
         _table(["scenario", "planner", "seed", "outcome", "pass", "time s", "min clr m", "RMS dev m", "max dev m",
                 "final m (truth)", "final m (est.)", "loc. err. m", "final rad", "false compl.", "e-brakes",
-                "overshoot m", "steer rev.", "p99 ms"],
+                "overshoot m", "steer rev.", "p99 ms", "real time x"],
                [[m.scenario, m.planner, str(m.seed), m.outcome, "yes" if r.passed else "no", _f(m.time_s, 1),
                  _f(m.min_clearance_m), _f(m.rms_path_deviation_m), _f(m.max_path_deviation_m),
                  _f(m.final_position_error_m), _f(m.final_estimate_error_m), _f(m.localization_error_m),
                  _f(m.final_heading_error_rad), "yes" if m.false_completion else "no",
                  str(m.ebrake_events), _f(m.overshoot_m), str(m.terminal_steer_reversals),
-                 _f(m.planner_cycle_p99_ms)] for r in results for m in [r.metrics]]),
+                 _f(m.planner_cycle_p99_ms), _f(m.real_time_factor, 1)] for r in results for m in [r.metrics]]),
         "",
     ]
     return "\n".join(parts)
-
-
-def _worst_rtf_text(results: Sequence[Result]) -> str:
-    worst = min(results, key=lambda r: r.metrics.real_time_factor)
-    m = worst.metrics
-    return f"**{m.real_time_factor:.1f}x** ({m.scenario} / {m.planner} / seed {m.seed})"
 
 
 def _criterion_text(c) -> str:
@@ -209,11 +209,10 @@ def generated_rows(results: Sequence[Result], by_family: bool) -> list[list[str]
                 continue
             route = [r for r in rs if r.expected_outcome != "failed"]
             blocked = [r for r in rs if r.expected_outcome == "failed"]
-            worst = min(r.metrics.real_time_factor for r in rs)
             rows.append(([family] if by_family else []) + [
                 planner, str(len(rs)), _pct(sum(r.passed for r in route), len(route)),
                 str(sum(r.metrics.collisions > 0 for r in rs)), _pct(sum(r.passed for r in blocked), len(blocked)),
-                str(sum(r.metrics.outcome == "timeout" for r in rs)), f"{worst:.1f}x",
+                str(sum(r.metrics.outcome == "timeout" for r in rs)), _slowest(rs),
             ])
     return rows
 

@@ -59,3 +59,28 @@ def test_generated_worlds_split_evenly_over_the_families_in_order():
     assert list(counts)[:4] == ["posts", "pallets", "pedestrians", "doorways"] and counts["posts"] == 29
     assert family_counts(21) == dict.fromkeys(counts, 3)
     assert family_of("gen_curved_goals_0_12") == "curved_goals" and family_of("warehouse_aisle") == ""
+
+
+def test_the_generated_section_counts_per_family_what_the_targets_ask():
+    from benchmarks.closed_loop import RunTrace
+    from benchmarks.results import render_generated
+    from benchmarks.suite import Result
+
+    runs = [
+        Result(metrics_with(scenario="gen_posts_0_0"), True, []),
+        Result(metrics_with(scenario="gen_posts_0_1", outcome="timeout", real_time_factor=4.0), False,
+               ["outcome timeout"]),
+        Result(metrics_with(scenario="gen_blocked_0_0", outcome="failed", reason="blocked: no way round"), True, [],
+               "failed"),
+        Result(metrics_with(scenario="gen_blocked_0_0", planner="dwa", outcome="collision", collisions=1), False,
+               ["outcome collision", "1 collision(s)"], "failed"),
+    ]
+    traces = [RunTrace(r.metrics.scenario, r.metrics.planner, 0, sim_s=10.0, wall_s=0.5) for r in runs]
+    text = render_generated(runs, traces, 2, 0, 1, "steerstack evaluate --generated 2 --seed 0 --results")
+    assert text.startswith(GENERATED_BEGIN) and text.endswith(GENERATED_END)
+    assert "`steerstack evaluate --generated 2 --seed 0 --results`" in text
+    assert "| steerstack | 3 | 1/2 (50.0%) | 0 | 1/1 (100.0%) | 1 | 4.0x (gen_posts_0_1 seed 0) |" in text
+    assert "| dwa | 1 | - | 1 | 0/1 (0.0%) | 0 |" in text
+    assert "| posts | steerstack | 2 | 1/2 (50.0%) | 0 | - | 1 |" in text
+    assert "| blocked | steerstack | 1 | - | 0 | 1/1 (100.0%) | 0 |" in text
+    assert "### Failing runs (2)" in text and "| gen_blocked_0_0 | dwa | 0 | collision |" in text
