@@ -160,8 +160,9 @@ class ClosedLoop:
         snap = Snapshot(state=self.state_msg, path=path, sdf=sdf, threat=threat.assessment, command=command,
                         ebrake=self.ebrake_msg)
         inp = CycleInputs(
-            snapshot=snap, cycle_ns=self.now_ns, path=self.path_core, route_id=path.route_id if path is not None else "",
-            emergency=self.ebrake_active, active=command.active, context=command.context,
+            snapshot=snap, cycle_ns=self.now_ns, path=self.path_core,
+            route_id=path.route_id if path is not None else "", emergency=self.ebrake_active, active=command.active,
+            context=command.context,
         )
         t0 = time.perf_counter_ns()
         trajectory, status = self.local.cycle(inp)
