@@ -69,8 +69,8 @@ HALL_GAP = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 1.
 HALL_SHUT = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 3.0)])
 
 # A convex field for the tractor (the field is open ground: the world's bounds are around it).
-FIELD = [(0.0, 0.0), (60.0, 0.0), (64.0, 40.0), (0.0, 36.0), (0.0, 0.0)]
-FIELD_WORLD = World(bounds=(-10.0, -10.0, 75.0, 50.0))
+FIELD = [(0.0, 0.0), (120.0, 0.0), (126.0, 80.0), (0.0, 76.0), (0.0, 0.0)]
+FIELD_WORLD = World(bounds=(-10.0, -10.0, 136.0, 90.0))
 
 # Warehouse aisles: a ladder of two long aisles joined by three cross aisles.
 GRAPH = RouteGraph(

@@ -97,13 +97,13 @@ def _pose_problem(name: str, pose: Pose2D) -> str:
 def plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams = PlannerParams(),
          world: PlannerWorld | None = None) -> PlanOutcome:
     t0 = time.monotonic()
-    outcome = _plan(req, vehicle, params, world, t0)
+    outcome = _plan(req, vehicle, params, world)
     outcome.stats["planning_time_ms"] = round((time.monotonic() - t0) * 1e3, 3)
     return outcome
 
 
-def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams, world: PlannerWorld | None,
-          t0: float) -> PlanOutcome:
+def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
+          world: PlannerWorld | None) -> PlanOutcome:
     problem = validate(req, vehicle, params)
     if problem:
         return PlanOutcome(ok=False, reason=problem)
@@ -134,7 +134,7 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams, worl
             context=context,
             implement_width_m=req.implement_width_m,
             headland_m=req.headland_m,
-            deadline=t0 + params.time_budget_s,
+            deadline=time.monotonic() + params.time_budget_s,  # the budget is the plan's, after setup
         )
         path = strategy.plan(inp)
     except PlanError as exc:

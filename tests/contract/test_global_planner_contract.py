@@ -11,6 +11,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import msgspec
 import numpy as np
 import pytest
 
@@ -133,3 +134,22 @@ def test_vehicle_profile_flag_and_missing_profile(tmp_path):
         [sys.executable, "-m", "services.global_planner", "--vehicle", V], cwd=REPO, capture_output=True, timeout=30
     )
     assert missing.returncode == 2 and b"--scenario or --vehicle-profile" in missing.stderr
+
+
+def test_world_aware_plan_with_stats_and_a_goal_inside_an_obstacle(system):
+    """The service loads the scenario's world: hybrid_astar routes round the block, reports its search, and
+    refuses a goal inside the block by name."""
+    bus = system[0]
+    req = PlanRequest(vehicle=V, route_id="astar", start=Pose2D(x=0.0, y=4.0, psi=0.0), strategy="hybrid_astar",
+                      waypoints=[Pose2D(x=20.0, y=4.0, psi=0.0)])
+    reply = bus.request(keys.PLAN.for_vehicle(V), req, PlanReply, timeout_s=15.0)  # the first plan builds the raster
+    assert reply.ok, reply.reason
+    assert reply.path.strategy == "hybrid_astar" and reply.stats["expanded_nodes"] > 0
+    assert reply.stats["planning_time_ms"] > 0
+    xs, ys = np.asarray(reply.path.x), np.asarray(reply.path.y)
+    beside = (xs > 10.0) & (xs < 12.0)
+    assert beside.any() and (np.abs(ys[beside] - 4.0) > 1.0).all()  # not through the 2 x 2 m block at (11, 4)
+    inside = ask(bus, msgspec.structs.replace(req, waypoints=[Pose2D(x=11.0, y=4.0, psi=0.0)]))
+    assert not inside.ok and "inside an obstacle" in inside.reason
+    auto = ask(bus, msgspec.structs.replace(req, strategy="auto"))
+    assert auto.ok and auto.path.strategy == "hybrid_astar"

@@ -58,7 +58,7 @@ AMR = load_vehicle("warehouse_amr")
 
 
 def test_shipped_strategies_register_through_the_entry_point_group():
-    assert {"waypoints", "hybrid_astar"} <= set(registry.strategies())
+    assert {"waypoints", "hybrid_astar", "coverage", "route_graph"} <= set(registry.strategies())
 
 
 def test_a_third_party_strategy_is_planned_with_and_sees_world_vehicle_and_avoid(third_party):
