@@ -290,7 +290,8 @@ def main(argv: list[str] | None = None) -> int:
         if seeds < 1:
             raise ValueError(f"--seeds {seeds} out of range: at least 1")
         if args.generated is not None:
-            counts = family_counts(args.generated)  # checks the count
+            worlds_dir = args.worlds or Path("recordings/worlds") / f"generated-{args.seed}"
+            scenarios = generate_worlds(args.generated, args.seed, worlds_dir)
     except ValueError as exc:
         print(f"steerstack evaluate: {exc}", file=sys.stderr)
         return 2
@@ -300,9 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     jobs_flag = f" --jobs {args.jobs}" if args.jobs != 1 else ""
     seeds_flag = f" --seeds {args.seeds}" if args.seeds is not None else ""
     if args.generated is not None:
-        worlds_dir = args.worlds or Path("recordings/worlds") / f"generated-{args.seed}"
-        scenarios = generate_worlds(args.generated, args.seed, worlds_dir)
-        console.print(f"{len(scenarios)} worlds in {worlds_dir} ({', '.join(f'{f} {n}' for f, n in counts.items())})")
+        counts = ", ".join(f"{f} {n}" for f, n in family_counts(args.generated).items())
+        console.print(f"{len(scenarios)} worlds in {worlds_dir} ({counts})")
         done = run_with_progress(jobs(scenarios, PLANNERS, seeds), console, processes)
         results, traces = [r for r, _ in done], [t for _, t in done]
         command = (f"steerstack evaluate --generated {args.generated} --seed {args.seed}{seeds_flag}{jobs_flag} "

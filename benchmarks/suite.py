@@ -28,7 +28,7 @@ from benchmarks.planners import PLANNERS as PLANNER_REGISTRY
 from common.scenario import Criteria, Scenario, load_scenario
 from services.mission_manager.core.fsm import RECOVERABLE
 from worlds.families import FAMILIES
-from worlds.generate import generate_world, world_name
+from worlds.generate import MAX_SEED, generate_world, world_name
 
 PLANNERS = tuple(PLANNER_REGISTRY)
 
@@ -182,10 +182,13 @@ def generate_worlds(count: int, seed: int, out_dir: Path) -> list[Scenario]:
     """Write `count` worlds of `steerstack generate` (`family_counts`, seed `seed`) to out_dir and load them.
 
     World i of a family is the same file `steerstack generate --family F --count n --seed S` writes."""
+    if not 0 <= seed <= MAX_SEED:
+        raise ValueError(f"--seed {seed} out of range: 0..{MAX_SEED}")
+    counts = family_counts(count)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     scenarios = []
-    for family, n in family_counts(count).items():
+    for family, n in counts.items():
         for index in range(n):
             text, _draft = generate_world(family, seed, index)
             path = out / f"{world_name(family, seed, index)}.toml"
