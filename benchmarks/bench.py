@@ -9,6 +9,7 @@ BENCHES = {
     "planner": "benchmarks.planner_bench",  # the seven-stage cycle on the paper's XII-A case
     "pipeline": "benchmarks.pipeline_bench",  # cross-process latencies, recorder completeness
     "threat": "benchmarks.threat_bench",  # tile build and assessment per cycle on a 200 x 200 tile
+    "global": "benchmarks.global_bench",  # global planner strategies on their required cases (bay, dead end, ...)
 }
 
 

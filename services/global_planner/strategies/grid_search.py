@@ -50,3 +50,19 @@ def rows_free(free, west_x, north_y, res, px, py):  # pragma: no cover - compile
                 out[i] = False
                 break
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def rows_free_at(free, west_x, north_y, res, x, y, dx, dy):  # pragma: no cover - compiled
+    """rows_free of the points (x + dx, y + dy): one node's primitives without building the arrays."""
+    rows, cols = free.shape
+    k, m = dx.shape
+    out = np.ones(k, dtype=np.bool_)
+    for i in range(k):
+        for j in range(m):
+            c = np.floor((x + dx[i, j] - west_x) / res)
+            r = np.floor((north_y - y - dy[i, j]) / res)
+            if r < 0 or r >= rows or c < 0 or c >= cols or not free[int(r), int(c)]:
+                out[i] = False
+                break
+    return out

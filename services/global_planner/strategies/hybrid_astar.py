@@ -51,7 +51,7 @@ from common.world import StaticMap
 from services.global_planner.footprint import footprint_clearance, outline_samples
 from services.global_planner.strategies import reeds_shepp
 from services.global_planner.strategies.base import DensePath, PlanError, PlannerParams, StrategyInput
-from services.global_planner.strategies.grid_search import cost_to_go, rows_free
+from services.global_planner.strategies.grid_search import cost_to_go, rows_free, rows_free_at
 from services.global_planner.strategies.pieces import Piece, densify, sample_poses, total_length, wrap
 from services.global_planner.validate import validation_resolution
 
@@ -258,7 +258,18 @@ class _Leg:
         shape = (n_bins, len(prims), -1)  # (bin, primitive, sample x outline point)
         cent_x = (rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape)
         cent_y = (rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape)
+        cent_x, cent_y = np.ascontiguousarray(cent_x), np.ascontiguousarray(cent_y)
+        end_dx, end_dy = rel[:, :, 0, -1].tolist(), rel[:, :, 1, -1].tolist()  # python floats: a faster loop
         bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
+        free, st = c.free, c.static
+        h_grid, h_rows, h_cols = self.h_grid, self.h_grid.shape[0], self.h_grid.shape[1]
+        gx, gy, hc, hw, hn_ = self.goal[0], self.goal[1], c.coarse_cell, c.coarse_west, c.coarse_north
+
+        def h(px, py):
+            row = min(max(int((hn_ - py) // hc), 0), h_rows - 1)
+            col = min(max(int((px - hw) // hc), 0), h_cols - 1)
+            return max(h_grid[row, col], math.hypot(gx - px, gy - py))
+
         prim_cost = [step * (p.reverse_penalty if d < 0 else 1.0) + (_STEER_COST * step if curv else 0.0)
                      for curv, d in prims]
         xs, ys, bins, dirs, curvs, parents = [self.start[0]], [self.start[1]], [0], [0], [0.0], [-1]
@@ -281,19 +292,19 @@ class _Leg:
                 self._give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
             if expanded > p.max_expansions:
                 self._give_up(expanded, f"max_expansions={p.max_expansions} reached")
-            hx = self.h(x, y)
+            hx = h(x, y)
             interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
             if expanded % interval == 0:
                 tail = self._analytic((x, y, float(thetas[b])))
                 if tail is not None:
                     self.stats["expanded_nodes"] += expanded
                     return self._chain(node, xs, ys, bins, dirs, curvs, parents, thetas) + tail
-            ok = self._points_free(x + cent_x[b], y + cent_y[b])
+            ok = rows_free_at(free, st.west_x, st.north_y, st.resolution_m, x, y, cent_x[b], cent_y[b])
             if len(self.avoid):
                 ok &= self._axle_clear(x + rel[b, :, 0], y + rel[b, :, 1]).all(axis=1)
-            for j in np.flatnonzero(ok):
+            for j in np.flatnonzero(ok).tolist():
                 curv, d = prims[j]
-                nx, ny = x + rel[b, j, 0, -1], y + rel[b, j, 1, -1]
+                nx, ny = x + end_dx[b][j], y + end_dy[b][j]
                 nb = (b + bin_step[j]) % n_bins
                 nkey = (int(math.floor(nx / cell)), int(math.floor(ny / cell)), nb)
                 if nkey in closed:
@@ -305,12 +316,12 @@ class _Leg:
                     g += _STEER_COST * step
                 if g >= best.get(nkey, math.inf):
                     continue
-                hn = self.h(nx, ny)
-                if not math.isfinite(hn):
+                hn = h(nx, ny)
+                if hn == math.inf:
                     continue
                 best[nkey] = g
-                xs.append(float(nx))
-                ys.append(float(ny))
+                xs.append(nx)
+                ys.append(ny)
                 bins.append(nb)
                 dirs.append(d)
                 curvs.append(curv)
