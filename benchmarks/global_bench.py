@@ -98,7 +98,7 @@ def cases() -> dict[str, Case]:
 
 
 def run(case: Case, world: PlannerWorld, params: PlannerParams = PlannerParams()) -> PlanOutcome:
-    return plan(case.request, case.vehicle, params, world)
+    return plan(case.request, case.vehicle, params, world, time.monotonic)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,8 +15,8 @@ explicit state of the shell: the revision counter per route id.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
+from typing import Callable
 
 from common.schemas import GlobalPath, Header, PlanRequest, Pose2D, Region
 from common.vehicle import VehicleProfile
@@ -95,15 +95,19 @@ def _pose_problem(name: str, pose: Pose2D) -> str:
 
 
 def plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams = PlannerParams(),
-         world: PlannerWorld | None = None) -> PlanOutcome:
-    t0 = time.monotonic()
-    outcome = _plan(req, vehicle, params, world)
-    outcome.stats["planning_time_ms"] = round((time.monotonic() - t0) * 1e3, 3)
+         world: PlannerWorld | None = None, clock: Callable[[], float] | None = None) -> PlanOutcome:
+    """`clock` (monotonic seconds, injected by the node) bounds a search by `time_budget_s` and times the
+    plan (`stats.planning_time_ms`); without it only `max_expansions` bounds a search and the plan is a
+    pure function of its inputs."""
+    t0 = clock() if clock is not None else 0.0
+    outcome = _plan(req, vehicle, params, world, clock)
+    if clock is not None:
+        outcome.stats["planning_time_ms"] = round((clock() - t0) * 1e3, 3)
     return outcome
 
 
 def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
-          world: PlannerWorld | None) -> PlanOutcome:
+          world: PlannerWorld | None, clock: Callable[[], float] | None) -> PlanOutcome:
     problem = validate(req, vehicle, params)
     if problem:
         return PlanOutcome(ok=False, reason=problem)
@@ -134,7 +138,8 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
             context=context,
             implement_width_m=req.implement_width_m,
             headland_m=req.headland_m,
-            deadline=time.monotonic() + params.time_budget_s,  # the budget is the plan's, after setup
+            deadline=(clock() if clock is not None else 0.0) + params.time_budget_s,  # counted after setup
+            clock=clock,
         )
         path = strategy.plan(inp)
     except PlanError as exc:

@@ -8,6 +8,7 @@ replan of the same route is a new revision of it.
 
 from __future__ import annotations
 
+import time
 from typing import Callable
 
 import msgspec
@@ -23,11 +24,13 @@ class GlobalPlannerNode:
     """One vehicle's route planning and its latest path."""
 
     def __init__(self, vehicle: str, profile: VehicleProfile, params: PlannerParams = PlannerParams(),
-                 clock: Callable[[], int] = now_ns, world: PlannerWorld | None = None) -> None:
+                 clock: Callable[[], int] = now_ns, world: PlannerWorld | None = None,
+                 monotonic: Callable[[], float] = time.monotonic) -> None:
         self.vehicle = vehicle
         self.profile = profile
         self.params = params
         self.world = world  # the static world the world-aware strategies plan in (None: waypoints only)
+        self.monotonic = monotonic  # bounds each plan by the params' time budget, and times it
         self.revisions = RouteRevisions()
         self.stamper = Stamper(vehicle, clock)
         self.latest: GlobalPath | None = None
@@ -36,7 +39,7 @@ class GlobalPlannerNode:
         """Plan the request; a successful plan becomes `latest` (publish it at once)."""
         if req.vehicle != self.vehicle:
             return PlanReply(ok=False, reason=f"request for vehicle {req.vehicle!r} on {self.vehicle!r}'s planner")
-        outcome = plan(req, self.profile, self.params, self.world)
+        outcome = plan(req, self.profile, self.params, self.world, self.monotonic)
         if not outcome.ok:
             return PlanReply(ok=False, reason=outcome.reason, stats=outcome.stats)
         self.latest = to_global_path(outcome.path, self.stamper.header(), req.route_id,

@@ -119,3 +119,13 @@ def test_a_vehicle_that_cannot_reverse_plans_forward_only():
     out = plan(req, amr, world=world)
     assert out.ok, out.reason
     assert set(out.path.direction) == {1}
+
+
+def test_the_time_budget_is_read_from_the_injected_clock():
+    """A clock that runs fast spends the budget at once: a clear refusal naming it, not a hang."""
+    ticks = iter(range(10**9))
+    case = CASES["bay"]
+    world = case.planner_world()
+    out = plan(case.request, case.vehicle, PlannerParams(time_budget_s=5.0), world, clock=lambda: float(next(ticks)))
+    assert not out.ok and "time budget (5 s) ran out" in out.reason
+    assert out.stats["planning_time_ms"] > 0

@@ -16,7 +16,6 @@ by the core before a strategy sees it.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Annotated, Any, Callable
 
@@ -71,10 +70,11 @@ class StrategyInput:
     context: Any = None  # what the strategy's setup() returned for this world and vehicle
     implement_width_m: float | None = None  # coverage: swath width
     headland_m: float | None = None  # coverage: turning strip width
-    deadline: float = float("inf")  # time.monotonic() after which a search gives up
+    deadline: float = float("inf")  # clock() reading after which a search gives up
+    clock: Callable[[], float] | None = None  # seconds, monotonic; None: no time budget (deterministic)
 
     def out_of_time(self) -> bool:
-        return time.monotonic() > self.deadline
+        return self.clock is not None and self.clock() > self.deadline
 
 
 @dataclass

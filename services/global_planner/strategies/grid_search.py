@@ -1,4 +1,4 @@
-"""Grid Dijkstra for the hybrid A* heuristic (numba: one small kernel, cached on disk)."""
+"""The hybrid A* kernels (numba, cached on disk): the heuristic's grid Dijkstra and the collision lookups."""
 
 from __future__ import annotations
 
@@ -66,3 +66,12 @@ def rows_free_at(free, west_x, north_y, res, x, y, dx, dy):  # pragma: no cover 
                 out[i] = False
                 break
     return out
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) every kernel at start, so no plan pays for it."""
+    free = np.ones((3, 3), dtype=np.bool_)
+    pts = np.zeros((1, 1))
+    cost_to_go(free, 1, 1, 1.0)
+    rows_free(free, -1.5, 1.5, 1.0, pts, pts)
+    rows_free_at(free, -1.5, 1.5, 1.0, 0.0, 0.0, pts, pts)
