@@ -107,7 +107,8 @@ def time_threat(scenario_name: str, n_obstacles: int, cycles: int) -> dict:
 
 def time_planner(cycles: int) -> dict:
     """The local planner's full cycle on the paper's case, timed as `steerstack bench planner` does."""
-    params, inputs = paper_case()
+    case = paper_case()  # a Case (name, params, inputs); planner_bench before its cases returned the pair
+    params, inputs = (case.params, case.inputs) if hasattr(case, "inputs") else case
     planner = Planner(params)
     _, state = planner.step(PlannerState(), inputs)  # steady state: pointer found, caches warm
     for _ in range(WARMUP_CYCLES):

@@ -40,10 +40,13 @@ def stamp_disk_into(tile, cx, cy, res, inflation, ox, oy, radius):  # pragma: no
     if r0 >= r1 or c0 >= c1:
         return  # entirely off the tile
     # Squared-distance bounds with a 1e-9 relative margin, far wider than the rounding of d2 and of libm's
-    # hypot (< 1 ulp): beyond `far2` the cost is exactly 0.0, within `near2` exactly 1.0, so only the
-    # inflation ring needs hypot and the division, and the tile is what the formula gives everywhere.
+    # hypot (< 1 ulp): beyond `far2` the cost is exactly 0.0, within `near2` exactly 1.0. In the ring
+    # between, sqrt(d2) is within 1e-15 relative of hypot; its cost decides the float32 value when every
+    # cost within `tol` of it rounds to the same float32 (clipping and rounding are monotone), else the
+    # formula runs with hypot. Either way the cell is what the formula gives, bit for bit.
     far2 = reach * reach * (1.0 + 1e-9)
     near2 = radius * radius * (1.0 - 1e-9)
+    tol = 1e-12 * (1.0 + 2.0 * reach / inflation) if inflation > 0.0 else 0.0
     for r in range(int(r0), int(r1)):
         dy = (cy + rows * res / 2 - (r + 0.5) * res) - oy  # tile.cell_centre
         for c in range(int(c0), int(c1)):
@@ -56,12 +59,13 @@ def stamp_disk_into(tile, cx, cy, res, inflation, ox, oy, radius):  # pragma: no
             if d2 < near2:
                 tile[r, c] = 1.0
                 continue
-            d = math.hypot(dx, dy) - radius
-            if inflation <= 0.0:
-                cost = 1.0 if d <= 0.0 else 0.0
+            if inflation > 0.0:
+                fast = 1.0 - (math.sqrt(d2) - radius) / inflation
+                v = np.float32(min(max(fast - tol, 0.0), 1.0))
+                if v != np.float32(min(max(fast + tol, 0.0), 1.0)):
+                    v = np.float32(min(max(1.0 - (math.hypot(dx, dy) - radius) / inflation, 0.0), 1.0))
             else:
-                cost = min(max(1.0 - d / inflation, 0.0), 1.0)
-            v = np.float32(cost)
+                v = np.float32(1.0 if math.hypot(dx, dy) - radius <= 0.0 else 0.0)
             if v > tile[r, c]:
                 tile[r, c] = v
 
