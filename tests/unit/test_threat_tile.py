@@ -60,7 +60,14 @@ def test_disk_off_the_tile_changes_nothing():
     spec = TileSpec(rows=20, cols=20, resolution_m=0.5, inflation_m=1.0)
     tile = np.zeros((20, 20), dtype=np.float32)
     stamp_disk(tile, spec, 0.0, 0.0, 50.0, 0.0, 1.0)
+    stamp_disk(tile, spec, 0.0, 0.0, -1e300, 1e300, 1.0)  # far beyond any cell index: still nothing
     assert not tile.any()
+
+
+def test_tile_far_off_the_raster_is_all_occupied():
+    spec = TileSpec(rows=20, cols=20, resolution_m=0.5, inflation_m=1.0)
+    core = ThreatCore.from_world(World(bounds=(0.0, 0.0, 20.0, 20.0)), VEHICLE, spec)
+    assert (core.tile(state(x=1e12, y=-1e12), []) == 1.0).all()
 
 
 def test_static_wall_gradient_and_outside_bounds():
