@@ -5,8 +5,9 @@ The oracle below is the previous implementation, kept verbatim in meaning: the t
 the raster) with each finite disk stamped by numpy over its bounding box; the corridor test takes one
 obstacle at a time. Hypothesis draws random worlds (circles and polygons, the raster at the tile's
 resolution or another), tile sizes, inflations (0 included), vehicle poses near, on and beyond the
-world's edge, and obstacles on, across and off the tile's edge. Tiles are equal bit for bit;
-findings (ids, gaps, closing speeds) and assessments are equal exactly.
+world's edge, and obstacles on, across and off the tile's edge. Tiles are equal bit for bit; findings
+(ids, gaps, closing speeds) and assessments too on a straight corridor, and on an arc within 1e-12:
+the kernel's atan2 is libm's, numpy's arctan2 a SIMD routine that differs from it in the last bit.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -164,10 +166,16 @@ def test_vectorised_corridor_test_equals_one_obstacle_at_a_time(case):
                                  TileSpec(rows=16, cols=16, resolution_m=0.5), params)
     direction = last_direction if abs(state.v) < params.stationary_speed_mps else (1 if state.v > 0 else -1)
     corridor = core.corridor(state, direction)
-    assert dynamic_findings(corridor, state.v, obstacles, params) == \
-        oracle_findings(corridor, state.v, obstacles, params)
+    got = dynamic_findings(corridor, state.v, obstacles, params)
+    want = oracle_findings(corridor, state.v, obstacles, params)
+    if corridor.straight:
+        assert got == want
+    else:  # numpy's arctan2 is a SIMD routine that differs from libm's (the kernel's) in the last bit now and then
+        assert [(f.obstacle_id, f.static) for f in got] == [(f.obstacle_id, f.static) for f in want]
+        for g, w in zip(got, want):
+            assert g.gap_m == pytest.approx(w.gap_m, rel=1e-12, abs=1e-12)
+            assert g.closing_mps == pytest.approx(w.closing_mps, rel=1e-12, abs=1e-12)
     result, _ = core.assess(ThreatState(direction=last_direction), state, obstacles, 0)
-    findings = oracle_findings(corridor, state.v, obstacles, params)
-    assert (result.forward_distance_m is None) == (not findings)
-    if findings:
-        assert result.forward_distance_m == min(f.gap_m for f in findings)
+    assert (result.forward_distance_m is None) == (not want)
+    if want:
+        assert result.forward_distance_m == pytest.approx(min(f.gap_m for f in want), rel=1e-12, abs=1e-12)

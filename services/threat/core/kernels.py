@@ -9,10 +9,12 @@ is built, so nothing compiles inside a cycle.
 
 The arithmetic is the conventions as `tile.py` and `corridor.py` state them,
 operation for operation (the same float64 expressions, libm's `hypot`,
-`atan2`, `cos`, then for the tile one rounding to float32), so tiles and
-findings equal those of the numpy formulas they replaced
-(tests/property/test_threat_equivalence.py). Indices are clamped while still
-floats, so a far-away point never overflows an integer.
+`atan2`, `cos`, then for the tile one rounding to float32), so tiles equal
+those of the numpy formulas they replaced bit for bit, and findings too but
+for the last bit of an arc's atan2 (numpy's arctan2 is a SIMD routine of its
+own; tests/property/test_threat_equivalence.py). Indices are clamped while
+still floats (np.floor, not math.floor, which returns an integer), so a
+far-away point never overflows one.
 """
 
 from __future__ import annotations
@@ -33,10 +35,10 @@ def stamp_disk_into(tile, cx, cy, res, inflation, ox, oy, radius):  # pragma: no
     half_b = cols * res / 2
     reach = radius + inflation
     # tile.cell_of of the box's north-west and south-east corners.
-    r0 = max(math.floor((half_s - ((oy + reach) - cy)) / res), 0.0)
-    c0 = max(math.floor(((ox - reach) - cx + half_b) / res), 0.0)
-    r1 = min(math.floor((half_s - ((oy - reach) - cy)) / res) + 1.0, float(rows))
-    c1 = min(math.floor(((ox + reach) - cx + half_b) / res) + 1.0, float(cols))
+    r0 = max(np.floor((half_s - ((oy + reach) - cy)) / res), 0.0)
+    c0 = max(np.floor(((ox - reach) - cx + half_b) / res), 0.0)
+    r1 = min(np.floor((half_s - ((oy - reach) - cy)) / res) + 1.0, float(rows))
+    c1 = min(np.floor(((ox + reach) - cx + half_b) / res) + 1.0, float(cols))
     if r0 >= r1 or c0 >= c1:
         return  # entirely off the tile
     # Squared-distance bounds with a 1e-9 relative margin, far wider than the rounding of d2 and of libm's
@@ -84,7 +86,7 @@ def build_tile_into(  # pragma: no cover - compiled
     raster_col = np.empty(cols, np.int64)  # -1: off the raster
     for c in range(cols):
         x = cx - cols * res / 2 + (c + 0.5) * res
-        f = math.floor((x - west_x) / map_res)
+        f = np.floor((x - west_x) / map_res)
         raster_col[c] = int(f) if 0.0 <= f < map_cols else -1
     # At the raster's own resolution the columns on the raster are one run of consecutive raster
     # columns (an integer-shifted crop): rows are then copied as slices.
@@ -98,7 +100,7 @@ def build_tile_into(  # pragma: no cover - compiled
         run = run and raster_col[c] == raster_col[first] + (c - first)
     for r in range(rows):
         y = cy + rows * res / 2 - (r + 0.5) * res
-        f = math.floor((north_y - y) / map_res)
+        f = np.floor((north_y - y) / map_res)
         if not (0.0 <= f < map_rows):
             out[r, :] = OFF_RASTER
             continue
