@@ -126,6 +126,6 @@ def test_the_time_budget_is_read_from_the_injected_clock():
     ticks = iter(range(10**9))
     case = CASES["bay"]
     world = case.planner_world()
-    out = plan(case.request, case.vehicle, PlannerParams(time_budget_s=5.0), world, clock=lambda: float(next(ticks)))
+    out = plan(case.request, case.vehicle, PlannerParams(time_budget_s=5.0), world, clock=lambda: 10.0 * next(ticks))
     assert not out.ok and "time budget (5 s) ran out" in out.reason
     assert out.stats["planning_time_ms"] > 0

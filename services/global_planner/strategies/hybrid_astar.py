@@ -22,13 +22,21 @@ heading along the line from the previous pose):
   core runs on every plan). Circles on the long axis were tried first: they
   overhang the ends of a car by half a metre, which shuts a bay whose back wall
   is 0.5 m behind the bumper. The rear axle keeps out of the avoid regions.
-- **Heuristic.** max(Euclidean distance, an 8-connected Dijkstra distance to the
-  goal on a coarse grid of cells a disk of the footprint's inscribed radius
-  fits), the latter computed per leg (grid_search.py). A start the Dijkstra
-  cannot reach is refused at once as unreachable.
-- **Analytic expansion.** Ever more often as the goal nears, the Reeds-Shepp
-  words (reeds_shepp.py) from the node to the exact goal pose are
-  collision-checked, shortest first; the first clear one ends the search.
+- **Direction of the search.** It grows from the end the world boxes in more
+  (the occupied share of a disk of one vehicle length round the footprint,
+  `_confinement`): a bay is searched out of, and the analytic expansion then
+  finishes in the open aisle. Searching backward, a forward primitive is driven
+  in reverse (costed so), and the result is reversed in time.
+- **Heuristic.** 1.3 x max(Euclidean distance, an 8-connected Dijkstra distance
+  to the goal on a coarse grid of cells a disk of the footprint's inscribed
+  radius fits, computed per leg by grid_search.py; within a few turning radii
+  of the goal also the obstacle-free Reeds-Shepp length, so a turnaround is
+  priced). A start the Dijkstra cannot reach is refused at once as unreachable.
+- **Analytic expansion.** Ever more often as the goal nears, the four shortest
+  Reeds-Shepp words (reeds_shepp.py) from the node to the exact goal pose, up
+  to six turning radii long and without a stub (a run of one direction shorter
+  than a primitive), are costed as the search costs and the cheapest clear one
+  ends the search.
 - **Smoothing.** Within each run of one direction, a chain of primitives is
   replaced by a shorter single-direction Reeds-Shepp word between two of its
   poses when that word is collision-free (checked the same way), so the
@@ -61,7 +69,11 @@ SEES_WORLD = True
 _STEER_COST = 0.05  # per metre of turning, and per change of steering: prefers straight, calm paths
 _ANALYTIC_SPACING = 2.0  # try the analytic expansion every h / (this x primitive length) expansions ...
 _ANALYTIC_MAX_INTERVAL = 16  # ... but at least this often
-_ANALYTIC_WORDS = 2  # the shortest this many Reeds-Shepp words are checked per attempt
+_ANALYTIC_WORDS = 4  # the shortest this many Reeds-Shepp words are checked per attempt
+_ANALYTIC_MAX_RADII = 6.0  # an analytic connection longer than this many turning radii is not taken (the
+# search goes on): a long Reeds-Shepp word ignores the costs that shape the search's paths
+_CONFINED_MARGIN = 0.1  # search backward when the goal's confinement exceeds the start's by this
+_RS_HEURISTIC_RADII = 6.0  # within this many turning radii (grid distance) the heuristic adds Reeds-Shepp
 _H_WEIGHT = 1.3  # heuristic weight (> 1: fewer expansions, paths a little longer)
 
 
@@ -118,6 +130,19 @@ def check_slack(outline: np.ndarray, res: float, radius: float) -> float:
     return 0.5 * res * (1.0 + r_far / radius) + math.sqrt(2.0) * res
 
 
+def _has_stub(pieces: list[Piece], min_run_m: float) -> bool:
+    """A word with a run of one direction shorter than a primitive (a centimetre's reverse before driving on)
+    is legal but no one would drive it: the search goes on instead."""
+    runs, last = [], 0
+    for p in pieces:
+        if runs and p.direction == last:
+            runs[-1] += p.length
+        else:
+            runs.append(p.length)
+            last = p.direction
+    return len(runs) > 1 and min(runs) < min_run_m
+
+
 def plan(inp: StrategyInput) -> DensePath:
     ctx: Context = inp.context
     if inp.start.psi is None:
@@ -145,15 +170,22 @@ class _Leg:
     """One search from a pose to a goal pose."""
 
     def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict) -> None:
-        self.ctx, self.inp, self.start, self.goal, self.stats = ctx, inp, start, goal, stats
-        self.goal_name = goal_name
+        self.ctx, self.inp, self.stats = ctx, inp, stats
+        self.goal_name, self.real_goal = goal_name, goal
         self.avoid = np.array([(r.x, r.y, r.radius_m) for r in inp.avoid], dtype=float).reshape(-1, 3)
         self._check_pose("start", start)
         self._check_pose(goal_name, goal)
+        # Search from the end boxed in by the world: the hard manoeuvre is near it, and the analytic
+        # expansion then finishes in the open (a bay is searched out of, not into). The result is reversed
+        # in time. A vehicle that cannot reverse searches forward (its time reversal would be reverse-only).
+        self.backward = (ctx.can_reverse and self._confinement(goal) > self._confinement(start)
+                         + _CONFINED_MARGIN)
+        self.start, self.goal = (goal, start) if self.backward else (start, goal)
         self.h_grid = self._heuristic_grid()
 
     # -- checks --------------------------------------------------------------------------------
-    def _check_pose(self, name: str, pose) -> None:
+    def _check_pose(self, name: str, pose) -> float:
+        """The pose's footprint clearance; PlanError when the search may not start or end there."""
         margin = self.inp.params.clearance_margin_m
         clear = float(footprint_clearance(self.ctx.static, self.inp.vehicle, [pose[0]], [pose[1]], [pose[2]])[0])
         where = f"({pose[0]:.2f}, {pose[1]:.2f}, psi {pose[2]:.2f})"
@@ -168,6 +200,18 @@ class _Leg:
             slack = check_slack(self.ctx.outline, self.ctx.static.resolution_m, self.ctx.radius)
             raise PlanError(f"{name} {where}: the footprint is {clear:.2f} m from an obstacle; the search needs "
                             f"clearance_margin_m + {slack:.2f} m (its check spacing) to reach it")
+        return clear
+
+    def _confinement(self, pose) -> float:
+        """The occupied share of the disk of one vehicle length round the footprint's centre."""
+        v, st = self.inp.vehicle, self.ctx.static
+        mid = (v.front_m - v.rear_overhang_m) / 2
+        cx, cy = pose[0] + mid * math.cos(pose[2]), pose[1] + mid * math.sin(pose[2])
+        n = max(int(math.ceil(v.length_m / st.resolution_m)), 1)
+        offs = np.linspace(-v.length_m, v.length_m, 2 * n + 1)
+        gx, gy = np.meshgrid(offs, offs)
+        disk = gx ** 2 + gy ** 2 <= v.length_m ** 2
+        return float(st.occupied_at(cx + gx[disk], cy + gy[disk]).mean())
 
     def _axle_clear(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         if not len(self.avoid):
@@ -222,7 +266,8 @@ class _Leg:
         free[gr, gc] = free[sr, sc] = True  # both poses were checked exactly
         grid = cost_to_go(free, gr, gc, c.coarse_cell)
         if not math.isfinite(grid[sr, sc]):
-            raise PlanError(f"{self.goal_name} ({self.goal[0]:.2f}, {self.goal[1]:.2f}) is unreachable: no way round "
+            g = self.real_goal
+            raise PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}) is unreachable: no way round "
                             "the obstacles is wide enough for the vehicle")
         return grid
 
@@ -235,6 +280,13 @@ class _Leg:
 
     # -- search ----------------------------------------------------------------------------------
     def search(self) -> list[Piece]:
+        """The pieces from the leg's start to its goal (in driving order)."""
+        pieces = self._search()
+        if self.backward:
+            pieces = [Piece(*q.end(), q.length, q.c, -q.direction) for q in reversed(pieces)]
+        return pieces
+
+    def _search(self) -> list[Piece]:
         c, p = self.ctx, self.inp.params
         theta0, n_bins, step = self.start[2], c.n_bins, c.step
         k = 1.0 / c.radius
@@ -265,19 +317,33 @@ class _Leg:
         h_grid, h_rows, h_cols = self.h_grid, self.h_grid.shape[0], self.h_grid.shape[1]
         gx, gy, hc, hw, hn_ = self.goal[0], self.goal[1], c.coarse_cell, c.coarse_west, c.coarse_north
 
-        def h(px, py):
+        gpsi, radius = self.goal[2], c.radius
+        cg, sg = math.cos(gpsi), math.sin(gpsi)
+
+        def h(px, py, ptheta):
             row = min(max(int((hn_ - py) // hc), 0), h_rows - 1)
             col = min(max(int((px - hw) // hc), 0), h_cols - 1)
-            return max(h_grid[row, col], math.hypot(gx - px, gy - py))
+            grid = h_grid[row, col]
+            if grid > _RS_HEURISTIC_RADII * radius:
+                return max(grid, math.hypot(gx - px, gy - py))
+            # Near the goal the heading matters: the obstacle-free Reeds-Shepp length (a turnaround costs).
+            dx, dy = (px - gx) / radius, (py - gy) / radius  # the node seen from the goal, mirrored below
+            cn, sn = math.cos(ptheta), math.sin(ptheta)
+            lx, ly = -(cn * dx + sn * dy), -(-sn * dx + cn * dy)
+            ws = reeds_shepp.words(lx, ly, math.atan2(sg * cn - cg * sn, cg * cn + sg * sn))
+            rs_len = ws[0].length * radius if ws else 0.0
+            return max(grid, rs_len)
 
-        prim_cost = [step * (p.reverse_penalty if d < 0 else 1.0) + (_STEER_COST * step if curv else 0.0)
+        # Searching backward in time, a forward primitive is driven in reverse.
+        prim_cost = [step * (p.reverse_penalty if (d < 0) != self.backward else 1.0)
+                     + (_STEER_COST * step if curv else 0.0)
                      for curv, d in prims]
         xs, ys, bins, dirs, curvs, parents = [self.start[0]], [self.start[1]], [0], [0], [0.0], [-1]
         g_of = [0.0]
         cell = c.coarse_cell
         best: dict[tuple[int, int, int], float] = {}
         closed: set[tuple[int, int, int]] = set()
-        heap = [(self.h(*self.start[:2]), 0, 0)]
+        heap = [(0.0, 0, 0)]
         counter = 1
         expanded = 0
         while heap:
@@ -292,7 +358,7 @@ class _Leg:
                 self._give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
             if expanded > p.max_expansions:
                 self._give_up(expanded, f"max_expansions={p.max_expansions} reached")
-            hx = h(x, y)
+            hx = h(x, y, float(thetas[b]))
             interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
             if expanded % interval == 0:
                 tail = self._analytic((x, y, float(thetas[b])))
@@ -316,7 +382,7 @@ class _Leg:
                     g += _STEER_COST * step
                 if g >= best.get(nkey, math.inf):
                     continue
-                hn = h(nx, ny)
+                hn = h(nx, ny, float(thetas[nb]))
                 if hn == math.inf:
                     continue
                 best[nkey] = g
@@ -333,7 +399,7 @@ class _Leg:
 
     def _give_up(self, expanded: int, why: str, unreachable: bool = False):
         self.stats["expanded_nodes"] += expanded
-        g = self.goal
+        g = self.real_goal
         what = "is unreachable" if unreachable else "was not reached"
         err = PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}, psi {g[2]:.2f}) {what}: {why} "
                         f"({expanded} nodes expanded)")
@@ -341,12 +407,24 @@ class _Leg:
         raise err
 
     def _analytic(self, pose) -> list[Piece] | None:
+        """The cheapest clear one (costed as the search costs) of the shortest few words to the goal."""
         self.stats["analytic_attempts"] += 1
+        best, best_cost = None, math.inf
         for pieces in reeds_shepp.connections(pose, self.goal, self.ctx.radius,
                                               forward_only=not self.ctx.can_reverse, limit=_ANALYTIC_WORDS):
-            if self.pieces_clear(pieces):
-                return pieces
-        return None
+            if total_length(pieces) > _ANALYTIC_MAX_RADII * self.ctx.radius:
+                break  # shortest first: the rest are longer still
+            if _has_stub(pieces, self.ctx.step):
+                continue
+            cost = self._cost(pieces)
+            if cost < best_cost and self.pieces_clear(pieces):
+                best, best_cost = pieces, cost
+        return best
+
+    def _cost(self, pieces: list[Piece]) -> float:
+        p = self.inp.params
+        cost = sum(q.length * (p.reverse_penalty if (q.direction < 0) != self.backward else 1.0) for q in pieces)
+        return cost + p.direction_change_penalty_m * sum(a.direction != b.direction for a, b in zip(pieces, pieces[1:]))
 
     def _chain(self, node, xs, ys, bins, dirs, curvs, parents, thetas) -> list[Piece]:
         out = []

@@ -5,18 +5,20 @@ backwards", 1990) show the shortest path between two poses at a bounded
 turning radius is one of 48 words of arcs (C, at the minimum radius) and
 straights (S), with cusps (|). We compute the families
 
-- CSC: L+S+L+ and L+S+R+ (formulas 8.1, 8.2), and
-- CCC: L+R-L (8.3) and its "backwards" reading (8.4), i.e. C|C|C, C|CC, CC|C,
+- CSC: L+S+L+ and L+S+R+ (formulas 8.1, 8.2),
+- CCC: L+R-L (8.3) and its "backwards" reading (8.4), i.e. C|C|C, C|CC, CC|C, and
+- CCSC: L+R-(pi/2)S-L- and L+R-(pi/2)S-R- (8.9, 8.10), i.e. C|C(pi/2)SC and CSC(pi/2)|C,
 
 each under the paper's three symmetries (timeflip: all directions reversed;
 reflect: left and right swapped; backwards: the word read in reverse), which
-gives 20 of the 48 words. Left out: CCCC (8.7, 8.8), CSC with a quarter turn
-and cusp (8.9, 8.10) and CCSCC (8.11). Why that is enough here: this module
-serves the hybrid A* search's analytic expansion (a collision-free connection
-to the goal pose; the search itself supplies extra cusps) and its shortcut
+gives 36 of the 48 words. Left out: CCCC (8.7, 8.8) and CCSCC (8.11). Why
+that is enough here: this module serves the hybrid A* search's analytic
+expansion (a collision-free connection to the goal pose; the search itself
+supplies extra cusps), its heuristic near the goal and its shortcut
 smoothing, where an occasionally non-optimal word costs a little length, not
-a failure; the words kept include the two manoeuvres the planner must make,
-a reverse C-S-C into a bay (timeflipped CSC) and the three-point turn (C|C|C).
+a failure; the words kept include the manoeuvres the planner must make: a
+reverse C-S-C into a bay (timeflipped CSC), a forward arc, cusp and reverse
+arc-and-straight into it (C|C(pi/2)SC) and the three-point turn (C|C|C).
 
 Units: poses are normalised by the turning radius; a word's segment length is
 signed (+ forward, - reverse), in radians for arcs and radius units for straights.
@@ -79,6 +81,31 @@ def _lp_rm_l(x, y, phi):
     return None
 
 
+def _lp_rm_sm_lm(x, y, phi):
+    """L+ R-(pi/2) S- L- (formula 8.9): the lengths of the four segments."""
+    rho, theta = _polar(x - math.sin(phi), y - 1.0 + math.cos(phi))
+    if rho >= 2.0:
+        r = math.sqrt(rho * rho - 4.0)
+        u = 2.0 - r
+        t = _mod2pi(theta + math.atan2(r, -2.0))
+        v = _mod2pi(phi - math.pi / 2 - t)
+        if t >= -_ZERO and u <= _ZERO and v <= _ZERO:
+            return t, -math.pi / 2, u, v
+    return None
+
+
+def _lp_rm_sm_rm(x, y, phi):
+    """L+ R-(pi/2) S- R- (formula 8.10)."""
+    rho, theta = _polar(-(y - 1.0 - math.cos(phi)), x + math.sin(phi))
+    if rho >= 2.0:
+        t = theta
+        u = 2.0 - rho
+        v = _mod2pi(t + math.pi / 2 - phi)
+        if t >= -_ZERO and u <= _ZERO and v <= _ZERO:
+            return t, -math.pi / 2, u, v
+    return None
+
+
 _SWAP = str.maketrans("LR", "RL")
 
 
@@ -108,7 +135,8 @@ def words(x: float, y: float, phi: float) -> list[Word]:
             if r is None:
                 continue
             lengths = [sign * v for v in (reversed(r) if backwards else r)]
-            add(letters.translate(_SWAP) if flip_letters else letters, lengths)
+            word = letters[::-1] if backwards else letters
+            add(word.translate(_SWAP) if flip_letters else word, lengths)
 
     four(_lp_sp_lp, "LSL", x, y, phi)
     four(_lp_sp_rp, "LSR", x, y, phi)
@@ -116,6 +144,10 @@ def words(x: float, y: float, phi: float) -> list[Word]:
     xb = x * math.cos(phi) + y * math.sin(phi)
     yb = x * math.sin(phi) - y * math.cos(phi)
     four(_lp_rm_l, "LRL", xb, yb, phi, backwards=True)
+    four(_lp_rm_sm_lm, "LRSL", x, y, phi)
+    four(_lp_rm_sm_rm, "LRSR", x, y, phi)
+    four(_lp_rm_sm_lm, "LRSL", xb, yb, phi, backwards=True)
+    four(_lp_rm_sm_rm, "LRSR", xb, yb, phi, backwards=True)
     found.sort(key=lambda w: w.length)
     return found
 
