@@ -1,26 +1,50 @@
-"""`steerstack bench planner`: the full seven-stage cycle on the paper's XII-A case.
+"""`steerstack bench planner`: the full seven-stage cycle on fixed cases, and a compiled reference.
 
-Fixed, realistic input: 25 candidates, L = 10 m, v = 1.0 m/s, dt = 0.1 s
-(so 100 steps), 0.2 m cells, a 1.2 m x 0.8 m footprint (7 x 5 = 35 cells), a
-200 x 200 tile with shelving-like blocks and inflation gradients, some of them
-inside the candidate fan. Prints p50/p99/max per stage and per cycle and the
-process's peak memory; `--json` prints one JSON object.
+Cases (`--case`, repeatable; default `paper`):
 
-The tile is rebuilt from scratch each cycle work-wise (its summed-area table
-is recomputed inside the cycle, as it would be for a fresh 10 Hz tile).
+- `paper`: the paper's XII-A case. 25 candidates, L = 10 m, v = 1.0 m/s,
+  dt = 0.1 s (100 steps), 0.2 m cells, a 1.2 m x 0.8 m body, a 200 x 200
+  tile with shelving-like blocks and inflation gradients, some of them inside
+  the candidate fan.
+- `parking`: the parking robot (common/vehicles/parking_robot.toml, 4.0 m x
+  1.7 m) down a lane between parked cars on a 200 x 200 tile of 0.1 m cells:
+  0.4 m of clearance a side and a 0.5 m inflation ramp, so every pose reads
+  ramp cells, the sweep's free-window shortcut never applies and the full
+  sweep runs at every point.
+- `dense`: the warehouse AMR (0.8 m x 0.6 m) down a lane of a field of 0.2 m
+  posts on a 0.8 m lattice (0.6 m clear between neighbours, the AMR's
+  width), 200 x 200 cells of 0.05 m, a 0.3 m inflation ramp.
+
+Prints p50/p99/max per stage and per cycle and the process's peak memory;
+`--json` prints one JSON object per case (one line each). The tile is indexed
+from scratch each cycle (its row maxima and summed-area table are rebuilt
+inside the cycle, as they would be for a fresh 10 Hz tile).
+
+`--reference` also times, in the same run and interleaved cycle by cycle, a
+plain compiled reference of stages 5-6 alone (`reference_stages_5_6`):
+single-thread numba, no fastmath, no shortcut, 25 candidates x 100 Ackermann
+steps, each pose swept with a 35-sample footprint over a 200 x 200 float32
+tile free enough for every candidate to run its full length (87,500
+lookups). It is a measuring stick, not product code. The ratios printed are
+cycle p50 / reference p50 and cycle p99 / reference p50; the targets they are
+read against are in benchmarks/README.md. Figures depend on the machine and
+its load; the tests assert none of them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import sys
 import time
+from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
-from common.vehicle import VehicleProfile
+from common.vehicle import VehicleProfile, load_vehicle
 from services.local_planner.core import (
     Planner,
     PlannerInputs,
@@ -31,8 +55,10 @@ from services.local_planner.core import (
     load_params,
     path_from_lists,
 )
+from services.local_planner.core.params import PlannerParams
 
 STAGES = ("track", "lookahead", "longitudinal", "reference", "rollout", "cost", "completion")
+CASES = ("paper", "parking", "dense")
 
 BENCH_VEHICLE = VehicleProfile(
     name="bench_paper_case",
@@ -50,52 +76,187 @@ BENCH_VEHICLE = VehicleProfile(
     hard_decel_mps2=2.0,
 )
 
+# The paper case's rollout settings, shared by every case: L = 10 m at 1 m/s in 0.1 s steps (the tile may cap L).
+ROLLOUT_CONTEXT = dict(lookahead_min_m=10.0, lookahead_max_m=10.0, t_predict_s=10.0, v_max_mps=1.0,
+                       curvature_alpha=0.0)
 
-def paper_case_tile(rows: int = 200, cols: int = 200, res: float = 0.2) -> np.ndarray:
-    """Blocks of obstacles (1.0) with a 0.6 m linear inflation gradient; row 0 is north."""
-    occ = np.zeros((rows, cols), bool)
-    # (x0, y0, x1, y1) in tile metres relative to the centre
-    blocks = [(4.0, 1.2, 6.0, 3.0), (7.0, -3.5, 9.0, -1.4), (-12.0, -12.0, -2.0, -10.0), (12.0, 5.0, 16.0, 14.0),
-              (3.0, -12.0, 18.0, -10.5), (-18.0, 4.0, -14.0, 18.0)]
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    params: PlannerParams
+    inputs: PlannerInputs
+
+
+def cell_centres(rows: int, cols: int, res: float) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) of every cell centre in metres from the tile centre; row 0 is north."""
     xs = (np.arange(cols) + 0.5) * res - cols * res / 2
     ys = rows * res / 2 - (np.arange(rows) + 0.5) * res
-    gx, gy = np.meshgrid(xs, ys)
-    for x0, y0, x1, y1 in blocks:
-        occ |= (gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)
-    # Distance to the nearest occupied cell centre (brute force is fine offline).
-    pts = np.argwhere(occ)
-    tile = np.zeros((rows, cols), np.float32)
-    inflation = 0.6
-    reach = int(np.ceil(inflation / res)) + 1
+    return np.meshgrid(xs, ys)
+
+
+def inflated(occ: np.ndarray, res: float, inflation_m: float) -> np.ndarray:
+    """1.0 on occupied cells, a linear ramp 1 - d / inflation_m round them (d to the nearest occupied centre)."""
+    rows, cols = occ.shape
+    reach = int(np.ceil(inflation_m / res)) + 1
     dist = np.full((rows, cols), np.inf)
-    for r, c in pts:
-        r0, r1, c0, c1 = max(r - reach, 0), min(r + reach + 1, rows), max(c - reach, 0), min(c + reach + 1, cols)
-        rr, cc = np.mgrid[r0:r1, c0:c1]
-        d = np.hypot(rr - r, cc - c) * res
-        dist[r0:r1, c0:c1] = np.minimum(dist[r0:r1, c0:c1], d)
-    tile[:] = np.clip(1.0 - dist / inflation, 0.0, 1.0)
+    padded = np.pad(occ, reach)
+    for dr in range(-reach, reach + 1):
+        for dc in range(-reach, reach + 1):
+            shifted = padded[reach + dr : reach + dr + rows, reach + dc : reach + dc + cols]
+            dist = np.where(shifted, np.minimum(dist, math.hypot(dr, dc) * res), dist)
+    tile = np.clip(1.0 - dist / inflation_m, 0.0, 1.0).astype(np.float32)
     tile[occ] = 1.0
     return tile
 
 
-def paper_case(n_candidates: int = 25, sdf_shortcut: bool = True):
-    params = load_params(
-        BENCH_VEHICLE,
-        "open_area_following",
-        context_overrides=dict(lookahead_min_m=10.0, lookahead_max_m=10.0, t_predict_s=10.0, v_max_mps=1.0,
-                               curvature_alpha=0.0),
-        optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200, sdf_shortcut=sdf_shortcut),
-    )
-    n = 240  # a 60 m gently curving path at 0.25 m spacing
-    s = np.arange(n) * 0.25
+def paper_case_tile(rows: int = 200, cols: int = 200, res: float = 0.2) -> np.ndarray:
+    """Blocks of obstacles (1.0) with a 0.6 m linear inflation gradient; row 0 is north."""
+    gx, gy = cell_centres(rows, cols, res)
+    occ = np.zeros((rows, cols), bool)
+    # (x0, y0, x1, y1) in tile metres relative to the centre
+    blocks = [(4.0, 1.2, 6.0, 3.0), (7.0, -3.5, 9.0, -1.4), (-12.0, -12.0, -2.0, -10.0), (12.0, 5.0, 16.0, 14.0),
+              (3.0, -12.0, 18.0, -10.5), (-18.0, 4.0, -14.0, 18.0)]
+    for x0, y0, x1, y1 in blocks:
+        occ |= (gx >= x0) & (gx <= x1) & (gy >= y0) & (gy <= y1)
+    return inflated(occ, res, 0.6)
+
+
+def _inputs(path_x: np.ndarray, path_y: np.ndarray, ds: float, state: VehicleStateIn, tile: np.ndarray,
+            res: float) -> PlannerInputs:
+    """A forward path through the points (ds apart along x), the tile centred on the state."""
+    n = path_x.size
+    psi = np.arctan2(np.gradient(path_y), np.gradient(path_x))
+    kappa = np.gradient(psi) / ds
+    path = path_from_lists("bench", 0, path_x, path_y, psi, np.full(n, 1.0), kappa, np.ones(n, int), np.zeros(n, int))
+    return PlannerInputs(state=state, path=path, tile=TileIn(tile, center_x=state.x, center_y=state.y,
+                                                             resolution_m=res), threat=ThreatIn(severity=0.0))
+
+
+def paper_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
+    params = load_params(BENCH_VEHICLE, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
+                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
+                                                  sdf_shortcut=sdf_shortcut))
+    s = np.arange(240) * 0.25  # a 60 m gently curving path at 0.25 m spacing
     x, y = s, 1.5 * np.sin(s / 12.0)
     psi = np.arctan2(np.gradient(y), np.gradient(x))
-    kappa = np.gradient(psi) / 0.25
-    path = path_from_lists("bench", 0, x, y, psi, np.full(n, 1.0), kappa, np.ones(n, int), np.zeros(n, int))
     state = VehicleStateIn(x=2.0, y=float(y[8]) + 0.3, psi=float(psi[8]), v=1.0, delta=0.02)
-    tile = TileIn(paper_case_tile(), center_x=state.x, center_y=state.y, resolution_m=0.2)
-    inputs = PlannerInputs(state=state, path=path, tile=tile, threat=ThreatIn(severity=0.0))
-    return params, inputs
+    return Case("paper", params, _inputs(x, y, 0.25, state, paper_case_tile(), 0.2))
+
+
+def parking_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
+    vehicle = load_vehicle("parking_robot")
+    params = load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
+                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
+                                                  sdf_shortcut=sdf_shortcut))
+    res, rows, cols = 0.1, 200, 200
+    gx, gy = cell_centres(rows, cols, res)
+    # Parked cars 4.5 m x 1.8 m with 0.6 m between them, both sides of a lane that leaves 0.4 m a side.
+    inner = vehicle.width_m / 2.0 + 0.4
+    occ = np.zeros((rows, cols), bool)
+    for x0 in np.arange(-10.0, 10.0, 5.1):
+        along = (gx >= x0) & (gx <= x0 + 4.5)
+        occ |= along & (np.abs(gy) >= inner) & (np.abs(gy) <= inner + 1.8)
+    s = np.arange(240) * 0.25 - 5.0
+    state = VehicleStateIn(x=0.0, y=0.05, psi=0.01, v=1.0, delta=0.0)
+    return Case("parking", params, _inputs(s, np.zeros_like(s), 0.25, state, inflated(occ, res, 0.5), res))
+
+
+def dense_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
+    vehicle = load_vehicle("warehouse_amr")
+    params = load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
+                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
+                                                  sdf_shortcut=sdf_shortcut))
+    res, rows, cols = 0.05, 200, 200
+    gx, gy = cell_centres(rows, cols, res)
+    pitch, post = vehicle.width_m + 0.2, 0.2  # 0.6 m clear between neighbouring posts
+    # Posts centred on the lattice (i + 1/2) pitch in y, so the route (y = 0) runs down a lane between them.
+    near_x = np.abs(gx - pitch * np.round(gx / pitch)) <= post / 2
+    near_y = np.abs(gy - pitch * (np.floor(gy / pitch) + 0.5)) <= post / 2
+    s = np.arange(240) * 0.1 - 2.0
+    state = VehicleStateIn(x=0.0, y=0.0, psi=0.0, v=1.0, delta=0.0)
+    return Case("dense", params, _inputs(s, np.zeros_like(s), 0.1, state, inflated(near_x & near_y, res, 0.3),
+                                    res))
+
+
+BUILDERS = {"paper": paper_case, "parking": parking_case, "dense": dense_case}
+
+
+# -- the reference --------------------------------------------------------------------------------------------
+
+REFERENCE_CANDIDATES, REFERENCE_STEPS, REFERENCE_CELLS = 25, 100, 200
+REFERENCE_RES = 0.2
+
+
+@nb.njit(cache=True, nogil=True)
+def reference_stages_5_6(  # pragma: no cover - compiled
+    x0, y0, psi0, delta0, rates, v, n_steps, dt, wheelbase, delta_max,
+    tile, tile_cx, tile_cy, res, fp_x, fp_y, out_cmax, out_steps,
+):
+    """Rollouts (IV-D) and the sampled footprint sweep (VI-B), one candidate after another, every sample of every
+    pose read (no shortcut), hard cut at 1.0. out_steps: the points each candidate swept."""
+    rows, cols = tile.shape
+    half_w = cols * res / 2.0
+    half_h = rows * res / 2.0
+    for i in range(rates.shape[0]):
+        x, y, psi, d = x0, y0, psi0, delta0
+        c_max = 0.0
+        swept = 0
+        for k in range(n_steps):
+            d = min(max(d + rates[i] * dt, -delta_max), delta_max)
+            psi = psi + v / wheelbase * math.tan(d) * dt
+            x = x + v * math.cos(psi) * dt
+            y = y + v * math.sin(psi) * dt
+            cpsi, spsi = math.cos(psi), math.sin(psi)
+            c_k = 0.0
+            for j in range(fp_x.shape[0]):
+                xw = x + cpsi * fp_x[j] - spsi * fp_y[j]
+                yw = y + spsi * fp_x[j] + cpsi * fp_y[j]
+                col = int(math.floor((xw - tile_cx + half_w) / res))
+                row = int(math.floor((half_h - (yw - tile_cy)) / res))
+                if col < 0 or row < 0 or col >= cols or row >= rows:
+                    val = 1.0
+                else:
+                    val = tile[row, col]
+                    if val != val:
+                        val = 1.0
+                if val > c_k:
+                    c_k = val
+            swept += 1
+            c_max = max(c_max, c_k)
+            if c_k >= 1.0:
+                break
+        out_cmax[i] = c_max
+        out_steps[i] = swept
+
+
+class Reference:
+    """The reference's fixed inputs: the paper case's vehicle at the centre of a light-haze tile (all < 0.5)."""
+
+    def __init__(self) -> None:
+        v = BENCH_VEHICLE
+        self.rates = np.linspace(-v.max_steer_rate_radps, v.max_steer_rate_radps, REFERENCE_CANDIDATES)
+        rng = np.random.default_rng(0)
+        self.tile = (0.5 * rng.random((REFERENCE_CELLS, REFERENCE_CELLS))).astype(np.float32)
+        xs = np.linspace(-v.rear_overhang_m, v.front_m, 7)
+        ys = np.linspace(-v.width_m / 2, v.width_m / 2, 5)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        self.fp_x, self.fp_y = np.ascontiguousarray(gx.ravel()), np.ascontiguousarray(gy.ravel())
+        self.c_max = np.empty(REFERENCE_CANDIDATES)
+        self.steps = np.empty(REFERENCE_CANDIDATES, np.int64)
+
+    @property
+    def lookups(self) -> int:
+        return int(self.steps.sum()) * self.fp_x.size
+
+    def run(self) -> None:
+        v = BENCH_VEHICLE
+        reference_stages_5_6(0.0, 0.0, 0.0, 0.0, self.rates, 1.0, REFERENCE_STEPS, 0.1, v.wheelbase_m,
+                             v.max_steer_rad, self.tile, 0.0, 0.0, REFERENCE_RES, self.fp_x, self.fp_y,
+                             self.c_max, self.steps)
+
+
+# -- running ------------------------------------------------------------------------------------------------
 
 
 def percentiles(samples_ns: np.ndarray) -> dict:
@@ -103,67 +264,116 @@ def percentiles(samples_ns: np.ndarray) -> dict:
     return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max())}
 
 
-def run(n_candidates: int, cycles: int, sdf_shortcut: bool = True) -> dict:
-    params, inputs = paper_case(n_candidates, sdf_shortcut)
-    planner = Planner(params)
+def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
+    """`cycles` timed cycles after 20 warm-up ones; with a reference, one reference run after each cycle."""
+    planner = Planner(case.params)
+    inputs = case.inputs
     _, state = planner.step(PlannerState(), inputs)  # steady state: pointer found, caches warm
     for _ in range(20):
         planner.step(state, inputs)
+        if reference is not None:
+            reference.run()
     stage = np.empty((cycles, 7), np.int64)
     total = np.empty(cycles, np.int64)
+    ref = np.empty(cycles, np.int64)
     for i in range(cycles):
         t0 = time.perf_counter_ns()
         out, _ = planner.step(state, inputs)
-        total[i] = time.perf_counter_ns() - t0
+        t1 = time.perf_counter_ns()
+        total[i] = t1 - t0
         stage[i] = out.diagnostics.stage_ns
+        if reference is not None:
+            reference.run()
+            ref[i] = time.perf_counter_ns() - t1
     d = out.diagnostics
-    fp = planner.footprint(inputs.tile.resolution_m)
+    v, res = case.params.vehicle, inputs.tile.resolution_m
     result = {
-        "candidates": n_candidates,
+        "case": case.name,
+        "candidates": case.params.optimizer.n_candidates,
         "cycles": cycles,
-        "sdf_shortcut": sdf_shortcut,
+        "threads": nb.get_num_threads(),
+        "sdf_shortcut": case.params.optimizer.sdf_shortcut,
         "steps": d.n_steps,
-        "footprint_cells": fp.n,
+        "footprint": f"{v.length_m:.2f} m x {v.width_m:.2f} m body on {res:g} m cells",
+        "tile_cells": list(inputs.tile.data.shape),
         "feasible": d.n_feasible,
         "chosen": d.chosen,
+        "reason": out.trajectory.reason,
         **percentiles(total),
         "stages": {name: percentiles(stage[:, j]) for j, name in enumerate(STAGES)},
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
+    if reference is not None:
+        r = percentiles(ref)
+        result["reference"] = {**r, "lookups": reference.lookups,
+                               "all_full_length": bool(np.all(reference.steps == REFERENCE_STEPS))}
+        result["ratios"] = {"cycle_p50_per_reference_p50": result["p50_ms"] / r["p50_ms"],
+                            "cycle_p99_per_reference_p50": result["p99_ms"] / r["p50_ms"]}
     return result
 
 
 def print_table(r: dict) -> None:
-    print(f"planner cycle, paper XII-A case: {r['candidates']} candidates x {r['steps']} steps x "
-          f"{r['footprint_cells']} footprint cells, {r['cycles']} cycles, shortcut={'on' if r['sdf_shortcut'] else 'off'}")
-    print(f"  feasible {r['feasible']}/{r['candidates']}, chosen {r['chosen']}")
+    print(f"planner cycle, {r['case']} case: {r['candidates']} candidates x {r['steps']} steps, {r['footprint']}, "
+          f"{r['tile_cells'][0]} x {r['tile_cells'][1]} tile, {r['cycles']} cycles, {r['threads']} thread(s), "
+          f"shortcut={'on' if r['sdf_shortcut'] else 'off'}")
+    print(f"  feasible {r['feasible']}/{r['candidates']}, chosen {r['chosen']}"
+          + (f", stop: {r['reason']}" if r["reason"] else ""))
     print(f"  {'stage':<14}{'p50 ms':>10}{'p99 ms':>10}{'max ms':>10}")
     for name, p in r["stages"].items():
         print(f"  {name:<14}{p['p50_ms']:>10.4f}{p['p99_ms']:>10.4f}{p['max_ms']:>10.4f}")
     print(f"  {'cycle':<14}{r['p50_ms']:>10.4f}{r['p99_ms']:>10.4f}{r['max_ms']:>10.4f}")
+    if "reference" in r:
+        ref = r["reference"]
+        print(f"  {'reference':<14}{ref['p50_ms']:>10.4f}{ref['p99_ms']:>10.4f}{ref['max_ms']:>10.4f}"
+              f"   ({ref['lookups']} lookups{'' if ref['all_full_length'] else ', NOT all full length'})")
+        q = r["ratios"]
+        print(f"  cycle p50 / reference p50 = {q['cycle_p50_per_reference_p50']:.3f}, "
+              f"cycle p99 / reference p50 = {q['cycle_p99_per_reference_p50']:.3f}")
     print(f"  peak RSS {r['peak_rss_mib']:.1f} MiB")
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="steerstack bench planner", description=__doc__.splitlines()[0])
+    ap.add_argument("--case", action="append", choices=CASES + ("all",),
+                    help="paper (default), parking, dense or all; repeat for several")
     ap.add_argument("--candidates", type=int, default=25)
     ap.add_argument("--cycles", type=int, default=2000)
+    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: numba's, the core count)")
+    ap.add_argument("--reference", action="store_true", help="also time the compiled stages 5-6 reference")
     ap.add_argument("--compare-sweep", action="store_true", help="also run with the sweep shortcut off, side by side")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     if not 1 <= args.candidates <= 4096:
         ap.error(f"--candidates {args.candidates} must be in [1, 4096]")
-    results = [run(args.candidates, args.cycles, True)]
-    if args.compare_sweep:
-        results.append(run(args.candidates, args.cycles, False))
-    if args.json:
-        out = results[0] if len(results) == 1 else {**results[0], "full_sweep": results[1]}
-        print(json.dumps(out))
-    else:
-        for r in results:
-            print_table(r)
-        if len(results) == 2:
-            print(f"  full sweep / shortcut p50 ratio: {results[1]['p50_ms'] / results[0]['p50_ms']:.2f}")
+    if not 1 <= args.cycles <= 1_000_000:
+        ap.error(f"--cycles {args.cycles} must be in [1, 1000000]")
+    if args.threads and not 1 <= args.threads <= nb.config.NUMBA_NUM_THREADS:
+        ap.error(f"--threads {args.threads} must be in [1, {nb.config.NUMBA_NUM_THREADS}]")
+    if args.threads:
+        nb.set_num_threads(args.threads)
+    names = args.case or ["paper"]
+    names = list(CASES) if "all" in names else list(dict.fromkeys(names))
+    reference = Reference() if args.reference else None
+    results = []
+    for name in names:
+        r = run(BUILDERS[name](args.candidates, True), args.cycles, reference)
+        if args.compare_sweep:
+            r["full_sweep"] = run(BUILDERS[name](args.candidates, False), args.cycles)
+        results.append(r)
+    by_case = {r["case"]: r for r in results}
+    for r in results:
+        if args.json:
+            print(json.dumps(r))
+            continue
+        print_table(r)
+        if "full_sweep" in r:
+            print_table(r["full_sweep"])
+            print(f"  full sweep / shortcut p50 ratio: {r['full_sweep']['p50_ms'] / r['p50_ms']:.2f}")
+    if not args.json and "paper" in by_case and len(by_case) > 1:
+        paper_p50 = by_case["paper"]["p50_ms"]
+        for name, r in by_case.items():
+            if name != "paper":
+                print(f"{name} cycle p99 / paper cycle p50 = {r['p99_ms'] / paper_p50:.2f}")
     return 0
 
 

@@ -2,7 +2,7 @@
 
 Written from the paper (IV-D, IV-E, VI-A, VI-B, VI-D, VII) and
 docs/paper-readings.md (Stages 5 and 6), not from the kernels: lists and `math` only,
-one point and one footprint cell at a time, no shortcut. Readings shared with
+one point and one footprint cell at a time, no shortcut and no row-maximum table. Readings shared with
 the core are the documented ones: points k = 1..N of a rollout are swept
 (point 0 is the current state), i_max is 0-based among the swept points.
 """
@@ -50,7 +50,9 @@ def rollout(x0: float, y0: float, psi0: float, delta0: float, rate: float, v: li
 
 
 def footprint_grid(rear_m: float, front_m: float, width_m: float, spacing_m: float) -> tuple[list, list]:
-    """Sample points of the body rectangle in the rear-axle frame, edges included, gaps <= spacing (VI-B)."""
+    """Sample points of the body rectangle in the rear-axle frame, edges included, gaps <= spacing (VI-B).
+
+    The sweep reads the rectangle they span (`point_cost`), so these and the four corners give the same costs."""
 
     def edge(lo: float, hi: float) -> list[float]:
         gaps = max(1, math.ceil((hi - lo) / spacing_m - 1e-9))
@@ -64,28 +66,57 @@ def footprint_grid(rear_m: float, front_m: float, width_m: float, spacing_m: flo
     return xs, ys
 
 
-def cell_value(tile, x_w: float, y_w: float, cx: float, cy: float, res: float) -> float:
-    """VI-A pixel transform; off the tile and NaN count as 1.0 (unknown is not free)."""
-    rows, cols = len(tile), len(tile[0])
-    half_w = cols * res / 2.0  # B
-    half_h = rows * res / 2.0  # S
-    px = math.floor((x_w - cx + half_w) / res)
-    py = math.floor((half_h - (y_w - cy)) / res)
-    if px < 0 or py < 0 or px >= cols or py >= rows:
+def cell(tile, row: int, col: int) -> float:
+    """One tile cell; off the tile and NaN count as 1.0 (unknown is not free)."""
+    if row < 0 or col < 0 or row >= len(tile) or col >= len(tile[0]):
         return 1.0
-    value = float(tile[py][px])
+    value = float(tile[row][col])
     return 1.0 if math.isnan(value) else value
+
+
+def body_pixels(tile, cx_tile: float, cy_tile: float, res: float, c_x: float, c_y: float, psi: float,
+                fp_x: list[float], fp_y: list[float]) -> list[tuple[float, float]]:
+    """The corners (u, v) of the body rectangle the footprint points span, at (c_x, c_y, psi), in pixel
+    coordinates (VI-A before the floor: col = floor(u), row = floor(v)), in order round it."""
+    rows, cols = len(tile), len(tile[0])
+    half_w = cols * res / 2.0
+    half_h = rows * res / 2.0
+    c, s = math.cos(psi), math.sin(psi)
+    x_lo, x_hi, y_lo, y_hi = min(fp_x), max(fp_x), min(fp_y), max(fp_y)
+    corners = []
+    for lx, ly in ((x_lo, y_lo), (x_hi, y_lo), (x_hi, y_hi), (x_lo, y_hi)):
+        x_w = c_x + c * lx - s * ly
+        y_w = c_y + s * lx + c * ly
+        corners.append(((x_w - cx_tile + half_w) / res, (half_h - (y_w - cy_tile)) / res))
+    return corners
+
+
+def body_cells(corners: list[tuple[float, float]]) -> list[tuple[int, int]]:
+    """Every (row, col) the quadrilateral covers (docs/paper-readings.md, Stage 6), row by row: row r reads
+    from the cell of the body's leftmost to that of its rightmost point with r <= v <= r + 1. Those points are
+    its corners in that band and its edges' crossings of the band's two lines; an edge counts from its
+    lower-v end up to but not at its upper-v end, so a line through a corner finds the corner itself."""
+    edges = list(zip(corners, corners[1:] + corners[:1]))
+    vs = [v for _, v in corners]
+    cells = []
+    for row in range(math.floor(min(vs)), math.floor(max(vs)) + 1):
+        us = [u for u, v in corners if row <= v <= row + 1]
+        for t in (row, row + 1):
+            for a, b in edges:
+                (pu, pv), (qu, qv) = (a, b) if a[1] < b[1] else (b, a)
+                if pv <= t < qv:
+                    us.append(pu + (t - pv) * ((qu - pu) / (qv - pv)))
+        cells.extend((row, col) for col in range(math.floor(min(us)), math.floor(max(us)) + 1))
+    return cells
 
 
 def point_cost(tile, cx_tile: float, cy_tile: float, res: float, c_x: float, c_y: float, psi: float,
                fp_x: list[float], fp_y: list[float]) -> float:
-    """c_k: the maximum over every footprint cell rotated to ENU at (c_x, c_y, psi) (VI-B)."""
-    c, s = math.cos(psi), math.sin(psi)
+    """c_k: the maximum over every cell of the body rectangle the footprint points span, rotated to ENU at
+    (c_x, c_y, psi) (VI-B)."""
     best = 0.0
-    for lx, ly in zip(fp_x, fp_y):
-        x_w = c_x + c * lx - s * ly
-        y_w = c_y + s * lx + c * ly
-        best = max(best, cell_value(tile, x_w, y_w, cx_tile, cy_tile, res))
+    for row, col in body_cells(body_pixels(tile, cx_tile, cy_tile, res, c_x, c_y, psi, fp_x, fp_y)):
+        best = max(best, cell(tile, row, col))
     return best
 
 
@@ -100,7 +131,7 @@ class Sweep:
 
 def sweep(xs: list[float], ys: list[float], psis: list[float], tile, cx_tile: float, cy_tile: float, res: float,
           fp_x: list[float], fp_y: list[float], peak_threshold: float) -> Sweep:
-    """Every point 1..N, every footprint cell; hard cut at 1.0, then the position-aware penalty."""
+    """Every point 1..N, every cell the body covers; hard cut at 1.0, then the position-aware penalty."""
     costs = [point_cost(tile, cx_tile, cy_tile, res, xs[k], ys[k], psis[k], fp_x, fp_y) for k in range(1, len(xs))]
     n = len(costs)
     c_max = max(costs)

@@ -3,8 +3,9 @@
 Inputs are hypothesis-generated: random states, steering rates, speed
 profiles, reference points, tiles with random blobs and random NaN / 1.0
 cells, footprints, tile centres offset from the vehicle. The kernels are
-called exactly as planner.py calls them (contiguous float64 arrays, a float32
-tile, an int32 summed-area table from `free_cell_integral`).
+called exactly as planner.py calls them (contiguous float64 arrays, the float32
+tile's index from `tile_index` at the footprint's levels). tests/property/test_sweep_rows.py
+holds the sweep's own cases (poses past the tile's edges, bare tiles, boundary lines).
 
 Equality: positions, headings, steering angles, statuses, i_max, c_max and
 C_obs bit for bit. The deviation sum Sigma_e within 1e-12 relative: CPython's
@@ -126,14 +127,12 @@ def sweep_case(draw):
 
 
 def run_sweep_kernel(c, shortcut: bool):
-    tile = np.ascontiguousarray(c["tile"])
-    sat = np.empty((tile.shape[0] + 1, tile.shape[1] + 1), np.int32)
-    kernels.free_cell_integral(tile, sat)
+    fp = c["fp"]
+    row_max, sat = kernels.tile_index(np.ascontiguousarray(c["tile"]), fp.levels)
     n_c = c["tx"].shape[0]
     c_max, c_obs = np.empty(n_c), np.empty(n_c)
     i_max, status = np.empty(n_c, np.int64), np.empty(n_c, np.int64)
-    fp = c["fp"]
-    kernels.sweep_candidates(c["tx"], c["ty"], c["tpsi"], c["n_steps"], tile, sat, float(c["cx"]), float(c["cy"]),
+    kernels.sweep_candidates(c["tx"], c["ty"], c["tpsi"], c["n_steps"], row_max, sat, float(c["cx"]), float(c["cy"]),
                              float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, bool(shortcut), float(c["peak"]),
                              c_max, i_max, c_obs, status)
     return c_max, i_max, c_obs, status

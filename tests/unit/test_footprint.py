@@ -1,4 +1,4 @@
-"""Footprint sample grid (paper VI-B) and the VI-A pixel transform, by hand."""
+"""The footprint body (paper VI-B), the cells the sweep reads and the VI-A pixel transform, by hand."""
 
 import math
 
@@ -7,18 +7,15 @@ import pytest
 
 from common.vehicle import load_vehicle
 from services.local_planner.core import kernels
-from services.local_planner.core.footprint import edge_samples, rectangle_footprint, vehicle_footprint
+from services.local_planner.core.footprint import rectangle_footprint, vehicle_footprint
 from tests import factories, oracle_planner
 
 
-def test_paper_case_1_2_by_0_8_at_0_2_is_35_samples():
-    # 1.2 m / 0.2 m = 6 gaps -> 7 points; 0.8 / 0.2 = 4 gaps -> 5 points; 7 x 5 = 35.
+def test_paper_case_body_corners():
+    # 0.15 m behind to 1.05 m ahead of the rear axle, 0.8 m wide: corners in order round the rectangle.
     fp = rectangle_footprint(0.15, 1.05, 0.8, 0.2)
-    assert fp.n == 35
-    xs = sorted(set(np.round(fp.x, 12)))
-    ys = sorted(set(np.round(fp.y, 12)))
-    assert xs == pytest.approx([-0.15, 0.05, 0.25, 0.45, 0.65, 0.85, 1.05])
-    assert ys == pytest.approx([-0.4, -0.2, 0.0, 0.2, 0.4])
+    assert fp.x.tolist() == pytest.approx([-0.15, 1.05, 1.05, -0.15])
+    assert fp.y.tolist() == pytest.approx([-0.4, -0.4, 0.4, 0.4])
 
 
 def test_enclosing_disk():
@@ -28,38 +25,38 @@ def test_enclosing_disk():
     assert fp.radius == pytest.approx(math.hypot(0.6, 0.4))
 
 
-def test_warehouse_amr_at_5_cm():
-    # 0.8 m / 0.05 = 16 gaps -> 17; 0.6 / 0.05 = 12 gaps -> 13; 221 samples; rear bumper at -0.15.
+def test_row_table_levels_cover_the_diagonal():
+    # Diagonal 2 x 0.7211 = 1.442 m at 0.2 m: a row reads at most int(7.21) + 2 = 9 cells -> blocks up to 8: 4 levels.
+    assert rectangle_footprint(0.15, 1.05, 0.8, 0.2).levels == 4
+    # parking_robot 4.0 m x 1.7 m at 0.1 m: diagonal 4.346 m -> 43 + 2 = 45 cells -> blocks up to 32: 6 levels.
+    assert vehicle_footprint(load_vehicle("parking_robot"), 0.1).levels == 6
+    assert kernels.row_levels(1) == 1 and kernels.row_levels(2) == 2 and kernels.row_levels(3) == 2
+
+
+def test_warehouse_amr_body():
+    # rear bumper at -0.15, front at 0.65, +-0.3 m.
     fp = vehicle_footprint(load_vehicle("warehouse_amr"), 0.05)
-    assert fp.n == 17 * 13
     assert fp.x.min() == pytest.approx(-0.15) and fp.x.max() == pytest.approx(0.65)
     assert fp.y.min() == pytest.approx(-0.3) and fp.y.max() == pytest.approx(0.3)
 
 
-def test_edges_included_when_the_span_is_not_a_multiple_of_the_spacing():
-    # 1.0 m at 0.3 m: ceil(3.33) = 4 gaps of 0.25 m -> 5 points, both edges.
-    assert edge_samples(0.0, 1.0, 0.3).tolist() == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
-
-
 @pytest.mark.parametrize("vehicle", ["tractor", "golf_cart", "utility_truck", "warehouse_amr", "parking_robot"])
 @pytest.mark.parametrize("res", [0.05, 0.1, 0.2, 0.3])
-def test_same_grid_as_the_oracle(vehicle, res):
+def test_same_body_as_the_oracle_grid_spans(vehicle, res):
     prof = load_vehicle(vehicle)
     fp = vehicle_footprint(prof, res)
     ox, oy = oracle_planner.footprint_grid(prof.rear_overhang_m, prof.front_m, prof.width_m, res)
-    assert fp.n == len(ox)
-    assert np.max(np.abs(fp.x - ox)) < 1e-12
-    assert np.max(np.abs(fp.y - oy)) < 1e-12
+    assert (fp.x.min(), fp.x.max(), fp.y.min(), fp.y.max()) == pytest.approx((min(ox), max(ox), min(oy), max(oy)),
+                                                                              abs=1e-12)
 
 
 def sweep_one_point(tile, cx, cy, res, x, y, psi=0.0, fp_x=(0.0,), fp_y=(0.0,)):
     """The kernel on one trajectory point (point 1; point 0 is the state and is not swept)."""
     tx, ty, tpsi = (np.array([[0.0, a]]) for a in (x, y, psi))
-    sat = np.empty((tile.shape[0] + 1, tile.shape[1] + 1), np.int32)
-    kernels.free_cell_integral(tile, sat)
+    row_max, sat = kernels.tile_index(tile, 3)
     out = np.empty(1), np.empty(1, np.int64), np.empty(1), np.empty(1, np.int64)
     fx, fy = np.array(fp_x, float), np.array(fp_y, float)
-    kernels.sweep_candidates(tx, ty, tpsi, 1, tile, sat, cx, cy, res, fx, fy, 0.0, 0.0, 1.0, False, 0.5, *out)
+    kernels.sweep_candidates(tx, ty, tpsi, 1, row_max, sat, cx, cy, res, fx, fy, 0.0, 0.0, 1.0, False, 0.5, *out)
     c_max, _, _, status = out
     return float(c_max[0]), int(status[0])
 
@@ -108,3 +105,23 @@ def test_footprint_cells_are_rotated_to_enu():
     # A sample 1 m to the left (l_y = 1) with psi = 0 lands at (0.1, 1.1) too: y_w = c_y + l_y.
     c, _ = sweep_one_point(tile, 0.0, 0.0, 0.5, 0.1, 0.1, 0.0, fp_x=(0.0,), fp_y=(1.0,))
     assert c == 0.75
+
+
+def test_an_edge_cutting_a_cell_corner_reads_that_cell():
+    # A body 1.0 m long, 0.2 m wide (x 0..1, y -0.1..0.1) at 45 deg from (0.3, 0.3), on 0.5 m cells centred on
+    # (0, 0). Its right edge (y = -0.1) starts at (0.3 + 0.0707, 0.3 - 0.0707) = (0.371, 0.229) and rises at
+    # 45 deg: it crosses x = 0.5 at y = 0.358 and y = 0.5 at x = 0.642, so it cuts the corner of the cell
+    # x 0.5..1.0, y 0.0..0.5 (row floor((2.5 - 0.5) / 0.5) = 4, col floor((0.5 + 2.5) / 0.5) = 6).
+    tile = np.zeros((10, 10), np.float32)
+    tile[4, 6] = 1.0
+    body = dict(fp_x=(0.0, 1.0), fp_y=(-0.1, 0.1))
+    assert sweep_one_point(tile, 0.0, 0.0, 0.5, 0.3, 0.3, math.pi / 4, **body) == (1.0, kernels.STATUS_COLLISION)
+    # The 0.5 m sample grid (x 0, 0.5, 1; y +-0.1) misses it: its nearest samples land at (0.371, 0.229), col 5,
+    # and (0.724, 0.583), row 3.
+    c, s = math.cos(math.pi / 4), math.sin(math.pi / 4)
+    for lx, ly in zip(*oracle_planner.footprint_grid(0.0, 1.0, 0.2, 0.5)):
+        row = math.floor((2.5 - (0.3 + s * lx + c * ly)) / 0.5)
+        col = math.floor((0.3 + c * lx - s * ly + 2.5) / 0.5)
+        assert (row, col) != (4, 6)
+    # Shifted 0.2 m west, the body clears the cell: nothing read.
+    assert sweep_one_point(tile, 0.0, 0.0, 0.5, 0.1, 0.3, math.pi / 4, **body) == (0.0, kernels.STATUS_FEASIBLE)

@@ -4,22 +4,28 @@ The numba boundary (docs/style.md, 3): contiguous arrays and scalars in,
 preallocated outputs, a status code per candidate; no Structs, no logging.
 Every kernel is cached on disk (`cache=True`) and release the GIL
 (`nogil=True`) so an emergency-brake callback in the same process is never
-held behind the optimizer. The candidate kernels spread candidates over the
-cores (`prange`); each candidate writes only its own rows, so the result does
-not depend on thread scheduling.
+held behind the optimizer. They run on the calling thread: on two shared cores
+a parallel region waits for a worker thread to be scheduled, which cost more
+than the second core saved (benchmarks/README.md, "Threads").
 
-Exact shortcut of the sweep: `free_cell_integral` builds a summed-area table
-of the tile's non-free cells (value != 0, NaN included). At a trajectory point
-the footprint's sample points all lie within `fp_r` of the footprint centre,
-so they all fall in the pixel window spanned by that disk (plus one cell of
-margin for rounding). When the window is inside the tile and holds no
-non-free cell, every sample reads exactly 0.0 and c_k = 0.0 without the sweep.
-Any other case runs the full sweep, so results equal the full sweep bit for bit.
+The sweep (docs/paper-readings.md, Stage 6) reads every cell the body
+rectangle covers at a trajectory point, row by row: per tile row the body's
+leftmost and rightmost point in that row give a column interval, and its
+maximum is two reads of a per-row range-maximum table built once per tile
+(`index_tile`), so a pose costs O(rows it spans), not O(cells it covers).
+
+Exact shortcut: the index also holds a summed-area table of the tile's
+non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
+footprint centre, so every cell it reads is in the pixel window of that disk
+(plus one cell of margin for rounding). When the window is inside the tile and
+holds no non-free cell, c_k = 0.0 without the row sweep; any other case runs
+it, so results equal the full sweep bit for bit.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -27,6 +33,28 @@ import numpy as np
 STATUS_FEASIBLE = 0
 STATUS_COLLISION = 1  # some footprint cell >= 1.0 (or off the tile, or NaN)
 STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route corridor (core/blockage.py)
+
+
+class TileIndex(NamedTuple):
+    """A tile as the sweep reads it, built once per tile (`tile_index`)."""
+
+    row_max: np.ndarray  # (levels * rows, cols) float32: level k holds max(tile[r, c : c + 2**k]); level 0 = the tile
+    sat: np.ndarray  # (rows + 1, cols + 1) int32: non-free cells (value != 0, NaN included) in tile[:r, :c]
+
+
+def row_levels(max_cells: int) -> int:
+    """Levels of the row-max table that answer an interval of up to `max_cells` cells with two reads."""
+    return max(1, int(max_cells).bit_length())
+
+
+def tile_index(tile: np.ndarray, levels: int, sat: np.ndarray | None = None) -> TileIndex:
+    """Build the sweep's index of a C-contiguous float32 tile; `sat` may be a reused (rows+1, cols+1) int32 buffer."""
+    rows, cols = tile.shape
+    if sat is None:
+        sat = np.empty((rows + 1, cols + 1), np.int32)
+    row_max = np.empty((levels * rows, cols), np.float32)
+    index_tile(tile, sat, row_max)
+    return TileIndex(row_max, sat)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -44,7 +72,151 @@ def free_cell_integral(tile, out):  # pragma: no cover - compiled
             out[r + 1, c + 1] = out[r, c + 1] + acc
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
+@nb.njit(cache=True, nogil=True)
+def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
+    """The sweep's index of `tile` (see TileIndex): the free-cell integral into `sat`, the row-max table into
+    `row_max`, whose height sets the levels. Levels k >= 1 read NaN as 1.0; level-k entries past
+    cols - 2**k are never read and left as they were. One pass, a row at a time (it stays in L1)."""
+    rows, cols = tile.shape
+    levels = row_max.shape[0] // rows
+    for c in range(cols + 1):
+        sat[0, c] = 0
+    for r in range(rows):
+        src = tile[r]
+        sat[r + 1, 0] = 0
+        acc = 0
+        for c in range(cols):
+            if not (src[c] == 0.0):
+                acc += 1
+            sat[r + 1, c + 1] = sat[r, c + 1] + acc
+        dst = row_max[r]
+        for c in range(cols):
+            dst[c] = src[c]
+        for k in range(1, levels):
+            h = 1 << (k - 1)
+            n = cols - (1 << k) + 1
+            # Slices of distinct rows: the compiler sees they do not overlap and vectorizes.
+            a = row_max[(k - 1) * rows + r, :n]
+            b = row_max[(k - 1) * rows + r, h : h + n]
+            d = row_max[k * rows + r, :n]
+            if k == 1:
+                for c in range(n):
+                    x = a[c]
+                    y = b[c]
+                    x = np.float32(1.0) if x != x else x
+                    y = np.float32(1.0) if y != y else y
+                    d[c] = x if x > y else y
+            else:
+                for c in range(n):
+                    x = a[c]
+                    y = b[c]
+                    d[c] = x if x > y else y
+
+
+@nb.njit(cache=True, nogil=True)
+def _interval_max(row_max, rows, levels, r, c0, c1):  # pragma: no cover - compiled
+    """max(tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits,
+    more only when the table has fewer levels than the interval needs (a bare tile is one level)."""
+    n = c1 - c0 + 1
+    k = 0
+    while k + 1 < levels and (2 << k) <= n:
+        k += 1
+    w = 1 << k
+    base = k * rows + r
+    m = 0.0
+    c = c0
+    while c1 - c + 1 > 2 * w:  # only with too few levels: whole blocks first
+        v = row_max[base, c]
+        if v != v:
+            v = 1.0
+        if v > m:
+            m = v
+        c += w
+    a = row_max[base, c]  # the last two blocks, overlapping
+    b = row_max[base, c1 - w + 1]
+    if a != a:
+        a = 1.0
+    if b != b:
+        b = 1.0
+    return max(m, max(a, b))
+
+
+@nb.njit(cache=True, nogil=True)
+def _edge(ua, va, ub, vb):  # pragma: no cover - compiled
+    """Edge a-b from its lower-v end p to its upper-v end q: (pu, pv, qv, du/dv); qv == pv for a level edge."""
+    if va < vb:
+        return ua, va, vb, (ub - ua) / (vb - va)
+    if vb < va:
+        return ub, vb, va, (ua - ub) / (va - vb)
+    return ua, va, va, 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def _cross(pu, pv, qv, slope, t, lo, hi):  # pragma: no cover - compiled
+    """Widen [lo, hi] by where an edge crosses the row line v = t. An edge counts from its lower-v end up to
+    but not at its upper-v end, so a line through a corner finds the corner itself."""
+    if pv <= t and t < qv:
+        u = pu + (t - pv) * slope
+        if u < lo:
+            lo = u
+        if u > hi:
+            hi = u
+    return lo, hi
+
+
+@nb.njit(cache=True, nogil=True)
+def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
+    if r <= v and v <= r + 1:
+        if u < lo:
+            lo = u
+        if u > hi:
+            hi = u
+    return lo, hi
+
+
+@nb.njit(cache=True, nogil=True)
+def _body_cost(row_max, rows, cols, levels, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
+    """c_k: the maximum over every cell the convex quadrilateral (pixel coordinates, corners in order) covers;
+    cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
+    u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines)."""
+    au, av, aq, ak = _edge(u0, v0, u1, v1)
+    bu, bv, bq, bk = _edge(u1, v1, u2, v2)
+    cu, cv, cq, ck = _edge(u2, v2, u3, v3)
+    du, dv, dq, dk = _edge(u3, v3, u0, v0)
+    r_first = int(math.floor(min(min(v0, v1), min(v2, v3))))
+    r_last = int(math.floor(max(max(v0, v1), max(v2, v3))))
+    c_k = 0.0
+    lo_top, hi_top = math.inf, -math.inf  # the line v = r_first lies at or above every corner: no crossing
+    for r in range(r_first, r_last + 1):
+        t = float(r + 1)
+        lo_bot, hi_bot = _cross(au, av, aq, ak, t, math.inf, -math.inf)
+        lo_bot, hi_bot = _cross(bu, bv, bq, bk, t, lo_bot, hi_bot)
+        lo_bot, hi_bot = _cross(cu, cv, cq, ck, t, lo_bot, hi_bot)
+        lo_bot, hi_bot = _cross(du, dv, dq, dk, t, lo_bot, hi_bot)
+        lo = min(lo_top, lo_bot)
+        hi = max(hi_top, hi_bot)
+        lo_top, hi_top = lo_bot, hi_bot
+        lo, hi = _corner_in_row(u0, v0, r, lo, hi)
+        lo, hi = _corner_in_row(u1, v1, r, lo, hi)
+        lo, hi = _corner_in_row(u2, v2, r, lo, hi)
+        lo, hi = _corner_in_row(u3, v3, r, lo, hi)
+        if r < 0 or r >= rows:
+            c_k = max(c_k, 1.0)  # off the tile: unknown is not free
+            continue
+        c0 = int(math.floor(lo))
+        c1 = int(math.floor(hi))
+        if c0 < 0 or c1 >= cols:
+            c_k = max(c_k, 1.0)
+            c0 = max(c0, 0)
+            c1 = min(c1, cols - 1)
+        if c0 <= c1:
+            v = _interval_max(row_max, rows, levels, r, c0, c1)
+            if v > c_k:
+                c_k = v
+    return c_k
+
+
+@nb.njit(cache=True, nogil=True)
 def rollout_candidates(  # pragma: no cover - compiled
     x0, y0, psi0, delta0,          # initial rear-axle state [m, m, rad, rad]
     rates,                          # (Nc,) steering rates after shaping [rad/s]
@@ -55,7 +227,7 @@ def rollout_candidates(  # pragma: no cover - compiled
     out_sum_e,                      # (Nc,) inline deviation sum (IV-E) [m]
 ):
     """Stage 5: Ackermann integration in the paper's order (IV-D) with Sigma_e (IV-E)."""
-    for i in nb.prange(rates.shape[0]):
+    for i in range(rates.shape[0]):
         rate = rates[i]
         x = x0
         y = y0
@@ -86,28 +258,25 @@ def rollout_candidates(  # pragma: no cover - compiled
         out_sum_e[i] = sum_e
 
 
-@nb.njit(cache=True, nogil=True, parallel=True)
+@nb.njit(cache=True, nogil=True)
 def sweep_candidates(  # pragma: no cover - compiled
     traj_x, traj_y, traj_psi,       # (Nc, n_steps+1) rollouts; points 1..n_steps are swept
     n_steps,
-    tile, sat, tile_cx, tile_cy, res,
-    fp_x, fp_y,                     # footprint sample points, rear-axle frame [m]
+    row_max, sat,                   # the tile's index (TileIndex); a bare tile is a one-level row_max
+    tile_cx, tile_cy, res,
+    fp_x, fp_y,                     # footprint points, rear-axle frame [m]: the body is the rectangle they span
     fp_cx, fp_cy, fp_r,             # footprint disk: centre and radius [m]
     use_shortcut, peak_threshold,
     out_cmax, out_imax, out_cobs, out_status,  # (Nc,)
 ):
-    """Stage 6 sweep: c_k = max over footprint cells, hard cut at 1.0, C_obs (VI-B, VI-D)."""
-    rows, cols = tile.shape
+    """Stage 6 sweep: c_k = max over the body's cells, hard cut at 1.0, C_obs (VI-B, VI-D)."""
+    rows = sat.shape[0] - 1
+    cols = row_max.shape[1]
+    levels = row_max.shape[0] // rows
     half_w = cols * res / 2.0  # B
     half_h = rows * res / 2.0  # S
-    n_fp = fp_x.shape[0]
-    n_c = traj_x.shape[0]
-    half = (n_c + 1) // 2
-    for slot in nb.prange(n_c):
-        # prange hands each thread a contiguous block; a block of neighbouring
-        # candidates tends to hit (and stop early) together, so candidates are
-        # interleaved (0, 2, 4, ... then 1, 3, ...) to balance the two cores.
-        i = 2 * slot if slot < half else 2 * (slot - half) + 1
+    x_lo, x_hi, y_lo, y_hi = fp_x.min(), fp_x.max(), fp_y.min(), fp_y.max()
+    for i in range(traj_x.shape[0]):
         c_max = -1.0
         i_max = 0
         c_sum = 0.0
@@ -130,20 +299,16 @@ def sweep_candidates(  # pragma: no cover - compiled
                     if busy == 0:
                         c_k = 0.0
             if c_k < 0.0:
-                c_k = 0.0
-                for j in range(n_fp):
-                    xw = x + cpsi * fp_x[j] - spsi * fp_y[j]
-                    yw = y + spsi * fp_x[j] + cpsi * fp_y[j]
-                    col = int(math.floor((xw - tile_cx + half_w) / res))
-                    row = int(math.floor((half_h - (yw - tile_cy)) / res))
-                    if col < 0 or row < 0 or col >= cols or row >= rows:
-                        val = 1.0  # off the tile: unknown is not free
-                    else:
-                        val = tile[row, col]
-                        if val != val:
-                            val = 1.0  # NaN is not free either
-                    if val > c_k:
-                        c_k = val
+                # The body's corners in pixel coordinates (VI-A without the floor), in order round it.
+                u0 = (x + cpsi * x_lo - spsi * y_lo - tile_cx + half_w) / res
+                v0 = (half_h - (y + spsi * x_lo + cpsi * y_lo - tile_cy)) / res
+                u1 = (x + cpsi * x_hi - spsi * y_lo - tile_cx + half_w) / res
+                v1 = (half_h - (y + spsi * x_hi + cpsi * y_lo - tile_cy)) / res
+                u2 = (x + cpsi * x_hi - spsi * y_hi - tile_cx + half_w) / res
+                v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
+                u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
+                v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
+                c_k = _body_cost(row_max, rows, cols, levels, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
@@ -172,8 +337,7 @@ def sweep_candidates(  # pragma: no cover - compiled
 def warm_up() -> None:
     """Compile (or load from the disk cache) every kernel before the first cycle."""
     tile = np.zeros((4, 4), np.float32)
-    sat = np.zeros((5, 5), np.int32)
-    free_cell_integral(tile, sat)
+    index = tile_index(tile, 2)
     n, nc = 2, 2
     rates = np.zeros(nc)
     v = np.ones(n + 1)
@@ -182,6 +346,6 @@ def warm_up() -> None:
     rollout_candidates(0.0, 0.0, 0.0, 0.0, rates, v, n, 0.1, 1.0, 0.5, ref, ref, tx, ty, tpsi, tdelta, np.empty(nc))
     fp = np.zeros(1)
     sweep_candidates(
-        tx, ty, tpsi, n, tile, sat, 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0, True, 0.5,
+        tx, ty, tpsi, n, index.row_max, index.sat, 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0, True, 0.5,
         np.empty(nc), np.empty(nc, np.int64), np.empty(nc), np.empty(nc, np.int64),
     )

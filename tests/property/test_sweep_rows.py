@@ -1,0 +1,188 @@
+"""The row-by-row sweep (kernels.sweep_candidates over a kernels.TileIndex) against the oracle's cell-by-cell one.
+
+Tiles with random blobs, gradients, NaN and 1.0 cells; tile centres anywhere; poses scattered over the tile
+and past its edges, some on exact cell lines and right angles; several bodies (down to a point) and
+resolutions. The kernel runs with the row-max table at the footprint's levels, with more, and as a bare tile
+(one level), each with the free-window shortcut on and off: status, i_max, c_max and C_obs must equal the
+oracle's bit for bit every time. Then what the cells are: every cell the body overlaps is read (a single
+obstacle cell collides exactly when the body overlaps it, up to a rounding margin), and never fewer than the
+paper's sample grid reads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from services.local_planner.core import kernels
+from services.local_planner.core.footprint import rectangle_footprint
+from tests import oracle_planner as oracle
+
+SETTINGS = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+RIGHT_ANGLES = [0.0, math.pi / 2, math.pi, -math.pi / 2, math.pi / 4]
+
+
+@st.composite
+def tiles(draw):
+    res = draw(st.sampled_from([0.05, 0.1, 0.2, 0.25, 0.5]))
+    rows, cols = draw(st.integers(3, 48)), draw(st.integers(3, 48))
+    rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+    tile = np.zeros((rows, cols), np.float32)
+    for _ in range(draw(st.integers(0, 6))):  # blobs: solid, a gradient value, or nearly solid
+        r0, c0 = int(rng.integers(0, rows)), int(rng.integers(0, cols))
+        h, w = int(rng.integers(1, max(2, rows // 3))), int(rng.integers(1, max(2, cols // 3)))
+        tile[r0 : r0 + h, c0 : c0 + w] = np.float32(rng.choice([1.0, rng.uniform(0.0, 1.0), 0.999999]))
+    for _ in range(draw(st.integers(0, 5))):
+        tile[int(rng.integers(0, rows)), int(rng.integers(0, cols))] = rng.choice([np.nan, 1.0, 0.999999, 1e-7])
+    if draw(st.booleans()):  # a haze everywhere: the mean-cost branch and the row maxima both busy
+        haze = rng.uniform(0.0, 0.4, (rows, cols)).astype(np.float32)
+        tile = np.where(np.isnan(tile), tile, np.maximum(tile, haze)).astype(np.float32)
+    cx, cy = draw(st.floats(-100.0, 100.0)), draw(st.floats(-100.0, 100.0))
+    return tile, res, cx, cy, rng
+
+
+@st.composite
+def sweep_scenes(draw):
+    tile, res, cx, cy, rng = draw(tiles())
+    rows, cols = tile.shape
+    half_w, half_h = cols * res / 2.0, rows * res / 2.0
+    # Body sizes in cells (0 = a degenerate edge or a point).
+    rear, front, width = (draw(st.integers(0, n)) * res * draw(st.sampled_from([1.0, 0.37, 1.13]))
+                          for n in (6, 14, 10))
+    fp = rectangle_footprint(rear, front, width, res)
+    n_c, n_steps = draw(st.integers(1, 5)), draw(st.integers(1, 12))
+    # Poses over the tile and up to a body length past its edges.
+    margin = rear + front + 2 * res
+    tx = cx + rng.uniform(-half_w - margin, half_w + margin, (n_c, n_steps + 1))
+    ty = cy + rng.uniform(-half_h - margin, half_h + margin, (n_c, n_steps + 1))
+    tpsi = rng.uniform(-math.pi, math.pi, (n_c, n_steps + 1))
+    if draw(st.booleans()):  # exact cell lines and right angles: the boundary cases of the row rule
+        tx = cx - half_w + res * np.round((tx - cx + half_w) / res)
+        ty = cy - half_h + res * np.round((ty - cy + half_h) / res)
+        tpsi = rng.choice(RIGHT_ANGLES, (n_c, n_steps + 1))
+    peak = draw(st.sampled_from([0.0, 0.3, 0.5, 1.0]))
+    return dict(tile=tile, res=res, cx=cx, cy=cy, fp=fp, tx=tx, ty=ty, tpsi=tpsi, n_steps=n_steps, peak=peak)
+
+
+def run_kernel(c, levels: int, shortcut: bool):
+    tile = np.ascontiguousarray(c["tile"])
+    if levels == 1:  # the bare tile as a one-level table, with its own free-cell integral
+        sat = np.empty((tile.shape[0] + 1, tile.shape[1] + 1), np.int32)
+        kernels.free_cell_integral(tile, sat)
+        row_max = tile
+    else:
+        row_max, sat = kernels.tile_index(tile, levels)
+    n_c = c["tx"].shape[0]
+    out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
+    fp = c["fp"]
+    kernels.sweep_candidates(c["tx"], c["ty"], c["tpsi"], c["n_steps"], row_max, sat, float(c["cx"]),
+                             float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut,
+                             float(c["peak"]), *out)
+    return out
+
+
+@SETTINGS
+@given(sweep_scenes())
+def test_row_sweep_equals_the_oracle_bit_for_bit(c):
+    cells = c["tile"].tolist()
+    fp_x, fp_y = c["fp"].x.tolist(), c["fp"].y.tolist()
+    expected = [oracle.sweep(c["tx"][i].tolist(), c["ty"][i].tolist(), c["tpsi"][i].tolist(), cells, c["cx"],
+                             c["cy"], c["res"], fp_x, fp_y, c["peak"]) for i in range(c["tx"].shape[0])]
+    for levels in (1, c["fp"].levels, c["fp"].levels + 2):
+        for shortcut in (False, True):
+            c_max, i_max, c_obs, status = run_kernel(c, levels, shortcut)
+            for i, o in enumerate(expected):
+                assert (status[i], i_max[i], c_max[i]) == (o.status, o.i_max, o.c_max), (levels, shortcut, i)
+                if o.status == oracle.FEASIBLE:
+                    assert c_obs[i] == o.c_obs
+
+
+@SETTINGS
+@given(tiles(), st.integers(1, 7))
+def test_row_max_table_holds_the_maxima_of_every_power_of_two_span(t, levels):
+    tile, _, _, _, _ = t
+    rows, cols = tile.shape
+    row_max, sat = kernels.tile_index(np.ascontiguousarray(tile), levels)
+    clean = np.where(np.isnan(tile), np.float32(1.0), tile)
+    assert np.array_equal(row_max[:rows], tile, equal_nan=True)  # level 0 is the tile itself
+    for k in range(1, levels):
+        w = 1 << k
+        for c in range(cols - w + 1):
+            assert np.array_equal(row_max[k * rows : (k + 1) * rows, c], clean[:, c : c + w].max(axis=1))
+    busy = ~(tile == 0.0)
+    assert sat[1:, 1:].tolist() == busy.cumsum(0).cumsum(1).tolist() and not sat[0].any() and not sat[:, 0].any()
+
+
+def separation(a: np.ndarray, b: np.ndarray) -> float:
+    """Signed distance between two convex polygons along the separating axes: > 0 apart, < 0 overlapping."""
+    gap = -math.inf
+    for poly in (a, b):
+        for j in range(len(poly)):
+            ex, ey = poly[(j + 1) % len(poly)] - poly[j]
+            norm = math.hypot(ex, ey)
+            if norm == 0.0:
+                continue
+            axis = np.array([-ey, ex]) / norm
+            pa, pb = a @ axis, b @ axis
+            gap = max(gap, pb.min() - pa.max(), pa.min() - pb.max())
+    return gap
+
+
+@st.composite
+def single_obstacles(draw):
+    res = draw(st.sampled_from([0.05, 0.1, 0.2, 0.5]))
+    n = 48  # the body (at most 13.4 cells from the rear axle) stays on the tile: off it reads 1.0
+    rear, front, width = (draw(st.floats(0.0, 1.0)) * n * res / 4 for _ in range(3))
+    fp = rectangle_footprint(rear, front, max(width, res / 4), res)
+    half = n * res / 2.0
+    cx, cy = draw(st.floats(-50.0, 50.0)), draw(st.floats(-50.0, 50.0))
+    x = cx + draw(st.floats(-half / 4, half / 4))
+    y = cy + draw(st.floats(-half / 4, half / 4))
+    psi = draw(st.floats(-math.pi, math.pi))
+    return res, n, fp, cx, cy, x, y, psi, draw(st.integers(0, n - 1)), draw(st.integers(0, n - 1))
+
+
+@settings(max_examples=300, deadline=None)
+@given(single_obstacles())
+def test_a_single_obstacle_cell_collides_exactly_when_the_body_overlaps_it(case):
+    res, n, fp, cx, cy, x, y, psi, r, col = case
+    tile = np.zeros((n, n), np.float32)
+    tile[r, col] = 1.0
+    c_max, _, _, status = run_kernel(dict(tile=tile, res=res, cx=cx, cy=cy, fp=fp, tx=np.full((1, 2), x),
+                                          ty=np.full((1, 2), y), tpsi=np.full((1, 2), psi), n_steps=1, peak=0.5),
+                                     fp.levels, True)
+    c, s = math.cos(psi), math.sin(psi)
+    body = np.array([[x + c * lx - s * ly, y + s * lx + c * ly] for lx, ly in zip(fp.x, fp.y)])
+    x0, y1 = cx - n * res / 2 + col * res, cy + n * res / 2 - r * res  # the cell's west and north edges
+    cell = np.array([[x0, y1 - res], [x0 + res, y1 - res], [x0 + res, y1], [x0, y1]])
+    gap = separation(body, cell)
+    if gap < -1e-9:
+        assert status[0] == kernels.STATUS_COLLISION  # the body overlaps the cell: it is read
+    elif gap > 1e-9:
+        assert status[0] == kernels.STATUS_FEASIBLE and c_max[0] == 0.0  # clear of it: not read
+
+
+def sample_grid_cost(cells, cx, cy, res, x, y, psi, grid_x, grid_y) -> float:
+    """The paper's VI-B reading: the maximum over the cells under the sample points (VI-A transform)."""
+    half_w, half_h = len(cells[0]) * res / 2.0, len(cells) * res / 2.0
+    c, s = math.cos(psi), math.sin(psi)
+    return max(oracle.cell(cells, math.floor((half_h - (y + s * lx + c * ly - cy)) / res),
+                           math.floor((x + c * lx - s * ly - cx + half_w) / res)) for lx, ly in zip(grid_x, grid_y))
+
+
+@SETTINGS
+@given(sweep_scenes())
+def test_never_fewer_cells_than_the_sample_grid(c):
+    """Each pose's c_k is at least the sample grid's: every sample lies in the body."""
+    cells, res, fp = c["tile"].tolist(), c["res"], c["fp"]
+    grid_x, grid_y = oracle.footprint_grid(-float(fp.x.min()), float(fp.x.max()), float(fp.y.max() - fp.y.min()), res)
+    for i in range(c["tx"].shape[0]):
+        for k in range(1, c["n_steps"] + 1):
+            x, y, psi = float(c["tx"][i, k]), float(c["ty"][i, k]), float(c["tpsi"][i, k])
+            if psi in RIGHT_ANGLES:
+                continue  # a sample exactly on a cell line may round to either side of it
+            body = oracle.point_cost(cells, c["cx"], c["cy"], res, x, y, psi, fp.x.tolist(), fp.y.tolist())
+            assert body >= sample_grid_cost(cells, c["cx"], c["cy"], res, x, y, psi, grid_x, grid_y)
