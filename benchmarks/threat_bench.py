@@ -12,7 +12,10 @@ the route, the rest stand. Prints p50/p99/max of each and of the pair.
 In the same run it times the local planner's cycle on the paper's XII-A case
 (`benchmarks/planner_bench.py`, `paper_case`) and prints the ratio threat
 cycle p99 / planner cycle p50: the threat tile must come well within a
-planner cycle. `--json` prints one JSON object.
+planner cycle. On a shared machine the scheduler's time slices make the
+tail: the cycles this thread was preempted in (involuntary context switches)
+are counted, and the cycle's figures are printed without them as well.
+`--json` prints one JSON object.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import resource
 import sys
 import time
 
@@ -60,6 +64,13 @@ def perceived_obstacles(x: float, y: float, psi: float, n: int, half_extent_m: f
     return out
 
 
+def preemptions() -> int:
+    """Involuntary context switches of this thread so far (Linux; 0 where the count is not kept)."""
+    if not hasattr(resource, "RUSAGE_THREAD"):
+        return 0
+    return resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
+
+
 def percentiles(samples_ns: np.ndarray) -> dict:
     ms = samples_ns / 1e6
     return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max())}
@@ -80,13 +91,17 @@ def time_threat(scenario_name: str, n_obstacles: int, cycles: int) -> dict:
         _, tstate = core.assess(tstate, state, obstacles, i * CYCLE_NS)
     tile_ns = np.empty(cycles, np.int64)
     assess_ns = np.empty(cycles, np.int64)
+    preempted = np.zeros(cycles, bool)
     for i in range(cycles):
+        switches = preemptions()
         t0 = time.perf_counter_ns()
         tile = core.tile(state, obstacles)
         t1 = time.perf_counter_ns()
         result, tstate = core.assess(tstate, state, obstacles, (WARMUP_CYCLES + i) * CYCLE_NS)
         t2 = time.perf_counter_ns()
         tile_ns[i], assess_ns[i] = t1 - t0, t2 - t1
+        preempted[i] = preemptions() != switches
+    cycle_ns = tile_ns + assess_ns
     return {
         "scenario": scenario.name,
         "tile_cells": list(tile.shape),
@@ -101,7 +116,11 @@ def time_threat(scenario_name: str, n_obstacles: int, cycles: int) -> dict:
         "emergency": result.emergency,
         "tile": percentiles(tile_ns),
         "assess": percentiles(assess_ns),
-        "cycle": percentiles(tile_ns + assess_ns),
+        "cycle": percentiles(cycle_ns),
+        # On a shared machine the scheduler's time slice (ms) dominates the tail: the cycles the kernel
+        # preempted, and the cycle's figures without them.
+        "preempted_cycles": int(preempted.sum()),
+        "cycle_unpreempted": percentiles(cycle_ns[~preempted]) if not preempted.all() else None,
     }
 
 
@@ -140,6 +159,11 @@ def print_table(r: dict) -> None:
         print(f"  {name:<14}{q['p50_ms']:>10.4f}{q['p99_ms']:>10.4f}{q['max_ms']:>10.4f}")
     print(f"  planner: the local planner's cycle on the {p['case']} case, {p['cycles']} cycles")
     print(f"  threat cycle p99 / planner cycle p50: {r['threat_p99_over_planner_p50']:.3f}")
+    u = r["cycle_unpreempted"]
+    if r["preempted_cycles"] and u is not None:
+        print(f"  {r['preempted_cycles']} threat cycles preempted (a shared machine); without them the cycle's "
+              f"p50/p99/max {u['p50_ms']:.4f}/{u['p99_ms']:.4f}/{u['max_ms']:.4f} ms, "
+              f"p99 / planner p50 {u['p99_ms'] / p['p50_ms']:.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,6 +13,8 @@ def test_bench_threat_reports_each_part_on_a_200_cell_tile_and_the_planner_ratio
     for part in ("tile", "assess", "cycle", "planner"):
         assert {"p50_ms", "p99_ms", "max_ms"} <= set(r[part])
     assert r["planner"]["cycles"] == 2
+    assert 0 <= r["preempted_cycles"] <= 3
+    assert r["cycle_unpreempted"] is None or set(r["cycle_unpreempted"]) == {"p50_ms", "p99_ms", "max_ms"}
     assert r["threat_p99_over_planner_p50"] == r["cycle"]["p99_ms"] / r["planner"]["p50_ms"]
 
 
