@@ -129,3 +129,20 @@ def test_the_time_budget_is_read_from_the_injected_clock():
     out = plan(case.request, case.vehicle, PlannerParams(time_budget_s=5.0), world, clock=lambda: 10.0 * next(ticks))
     assert not out.ok and "time budget (5 s) ran out" in out.reason
     assert out.stats["planning_time_ms"] > 0
+
+
+def test_legs_through_several_waypoints_join_into_one_path():
+    """Each waypoint is a leg's goal; one without psi is reached heading along the line from the last pose."""
+    amr = CASES["detour"].vehicle
+    req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=1.0, y=0.0, psi=0.0), strategy="hybrid_astar",
+                      waypoints=[Pose2D(x=4.0, y=-1.5), Pose2D(x=11.0, y=0.0, psi=math.pi / 2)])
+    world = PlannerWorld(HALL_GAP)
+    out = plan(req, amr, world=world)
+    assert out.ok, out.reason
+    static = world.raster(validation_resolution(amr))
+    assert path_problems(out.path, amr, PlannerParams(), static) == []
+    p = out.path
+    near = np.hypot(np.asarray(p.x) - 4.0, np.asarray(p.y) + 1.5)
+    assert near.min() < 1e-6  # passes through the first waypoint exactly
+    assert (p.x[-1], p.y[-1]) == pytest.approx((11.0, 0.0), abs=1e-6)
+    assert math.cos(p.psi[-1] - math.pi / 2) == pytest.approx(1.0, abs=1e-6)

@@ -271,13 +271,6 @@ class _Leg:
                             "the obstacles is wide enough for the vehicle")
         return grid
 
-    def h(self, x: float, y: float) -> float:
-        c = self.ctx
-        rows, cols = self.h_grid.shape
-        row = min(max(int(math.floor((c.coarse_north - y) / c.coarse_cell)), 0), rows - 1)
-        col = min(max(int(math.floor((x - c.coarse_west) / c.coarse_cell)), 0), cols - 1)
-        return max(float(self.h_grid[row, col]), math.hypot(self.goal[0] - x, self.goal[1] - y))
-
     # -- search ----------------------------------------------------------------------------------
     def search(self) -> list[Piece]:
         """The pieces from the leg's start to its goal (in driving order)."""
