@@ -1,7 +1,7 @@
 """Properties of Planner.step on hypothesis-generated scenes (paths, states, obstacle tiles).
 
 1. Every "optimizer" trajectory is kinematically feasible: |delta| <= delta_max, each step's
-   steering change <= u_max dt (delta_0 = the state's), consecutive points obey the IV-D
+   steering change <= u_max dt, or u_return dt back toward straight (delta_0 = the state's), consecutive points obey the IV-D
    integration, and no published point's footprint touches a cell >= 1.0 (the oracle's full sweep).
 2. Over a sequence of cycles with the vehicle moved along its output (plus lateral noise),
    the progress metric never decreases and the nearest-point pointer never moves backwards.
@@ -99,7 +99,10 @@ def check_feasible(planner: Planner, s, out, tile, cells: list | None = None) ->
     veh, dt = planner.params.vehicle, planner.params.optimizer.dt_s
     assert np.all(np.abs(t.delta) <= veh.max_steer_rad)
     steps = np.diff(np.concatenate(([s.delta], t.delta)))
-    assert np.all(np.abs(steps) <= d.u_max_radps * dt + 1e-12)
+    # The fan's return side (back toward straight from the state's angle) has its own bound, >= u_max.
+    back = np.sign(steps) == -np.sign(s.delta)
+    assert np.all(np.abs(steps) <= np.where(back, d.u_return_radps, d.u_max_radps) * dt + 1e-12)
+    assert d.u_return_radps >= d.u_max_radps
     # IV-D from each previous point (the state for point 0) with its speed and the next delta.
     px, py, ppsi, pv = s.x, s.y, s.psi, s.v
     for k in range(t.x.shape[0]):

@@ -52,14 +52,14 @@ def lateral_offsets(corridor_half_width_m: float, resolution_m: float) -> np.nda
     return np.linspace(-corridor_half_width_m, corridor_half_width_m, max(n, 1))
 
 
-def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: TileIn, sat: np.ndarray,
+def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: TileIn, index: kernels.TileIndex,
                    fp: Footprint, corridor_half_width_m: float, horizon_m: float = math.inf) -> Blockage | None:
     """The blockage on the active segment ahead of the vehicle (x, y), within `horizon_m` and what the tile
     shows; None if clear.
 
     Poses are taken along the route every quarter of the footprint's length (a blocked stretch is at least
     about the footprint long, so none is stepped over), then the first blocked one is refined between the
-    last passable pose and it to a cell. `sat` is the tile's free-cell integral (kernels.free_cell_integral),
+    last passable pose and it to a cell. `index` is the tile as the sweep reads it (kernels.tile_index),
     shared with stage 6.
     """
     p = pp.path
@@ -88,7 +88,7 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     n = int(np.argmin(on_tile)) if not on_tile.all() else s_coarse.size
     if n == 0:
         return None
-    passable = _passable(xs[:n], ys[:n], psis[:n], offsets, tile, sat, fp)
+    passable = _passable(xs[:n], ys[:n], psis[:n], offsets, tile, index, fp)
     if passable.all():
         return None
     k = int(np.argmin(passable))
@@ -96,7 +96,7 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     lo = s_coarse[k - 1] if k > 0 else s_vehicle
     s_fine = np.linspace(lo, s_coarse[k], max(2, int(math.ceil((s_coarse[k] - lo) / res)) + 1))[1:]
     fx, fy, fpsi = poses(s_fine)
-    fine = _passable(fx, fy, fpsi, offsets, tile, sat, fp)
+    fine = _passable(fx, fy, fpsi, offsets, tile, index, fp)
     m = int(np.argmin(fine))  # the last fine pose is the coarse blocked one: always one
     return Blockage(float(s_fine[m] - s_vehicle), float(fx[m]), float(fy[m]), fp.radius)
 
@@ -113,25 +113,26 @@ def along_track(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
     return float(pp.s[pointer] + ((x - p.x[pointer]) * tx + (y - p.y[pointer]) * ty) / seg)
 
 
-def _passable(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn, sat: np.ndarray,
-              fp: Footprint) -> np.ndarray:
+def _passable(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn,
+              index: kernels.TileIndex, fp: Footprint) -> np.ndarray:
     """Per pose: whether the footprint, shifted sideways by some offset, touches no cell >= 1.0.
 
     The route itself first: on a clear route that one check per pose is all (the usual cycle). Then the
     offsets nearest the route, a few at a time, only for the poses still without a free one."""
-    free = _free(xs, ys, psis, np.zeros(1), tile, sat, fp)[:, 0]
+    free = _free(xs, ys, psis, np.zeros(1), tile, index, fp)[:, 0]
     rest = offsets[np.argsort(np.abs(offsets), kind="stable")]
     rest = rest[rest != 0.0]
     for lo in range(0, rest.size, OFFSETS_PER_ROUND):
         todo = np.flatnonzero(~free)
         if todo.size == 0:
             break
-        free[todo] = _free(xs[todo], ys[todo], psis[todo], rest[lo : lo + OFFSETS_PER_ROUND], tile, sat, fp).any(axis=1)
+        free[todo] = _free(xs[todo], ys[todo], psis[todo], rest[lo : lo + OFFSETS_PER_ROUND], tile, index,
+                           fp).any(axis=1)
     return free
 
 
-def _free(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn, sat: np.ndarray,
-          fp: Footprint) -> np.ndarray:
+def _free(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn,
+          index: kernels.TileIndex, fp: Footprint) -> np.ndarray:
     """(n_points, n_offsets): the shifted footprint touches no cell >= 1.0 (each pose a one-step sweep track)."""
     nx, ny = -np.sin(psis), np.cos(psis)  # left normal of the body heading
     n_pts, n_off = xs.size, offsets.size
@@ -143,7 +144,7 @@ def _free(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray,
     tx[:, 0], ty[:, 0], tpsi[:, 0] = tx[:, 1], ty[:, 1], tpsi[:, 1]
     c_max, c_obs = np.empty(n), np.empty(n)
     i_max, status = np.empty(n, np.int64), np.empty(n, np.int64)
-    kernels.sweep_candidates(tx, ty, tpsi, 1, np.ascontiguousarray(tile.data), sat, float(tile.center_x),
+    kernels.sweep_candidates(tx, ty, tpsi, 1, index.row_max, index.sat, float(tile.center_x),
                              float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                              True, 1.0, c_max, i_max, c_obs, status)
     return status.reshape(n_pts, n_off) == kernels.STATUS_FEASIBLE

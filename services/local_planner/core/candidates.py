@@ -36,3 +36,21 @@ def shaped_rates(u_max: float, n_candidates: int, eps: float) -> np.ndarray:
     if n_candidates == 1 or u_max == 0.0:
         return np.zeros(n_candidates)
     return u_max * shaping_grid(n_candidates, eps)
+
+
+def return_rate_bound(u_max: float, u_rest: float, delta0: float, dt: float) -> float:
+    """The bound on the side of the fan that steers back toward straight [rad/s] (docs/paper-readings.md,
+    Stage 5: the fan's return side): the bound at rest (`steering_rate_bound` at v = 0: the actuator and the
+    proximity taper, not the speed taper), but no more than reaches straight within one step, and never
+    below u_max."""
+    return max(u_max, min(u_rest, abs(delta0) / dt))
+
+
+def candidate_rates(u_max: float, u_return: float, delta0: float, n_candidates: int, eps: float) -> np.ndarray:
+    """The shaped fan with the side that reduces |delta0| scaled by u_return instead of u_max (ascending)."""
+    if n_candidates == 1 or (u_max == 0.0 and u_return == 0.0):
+        return np.zeros(n_candidates)
+    grid = shaping_grid(n_candidates, eps)
+    lo = u_return if delta0 > 0.0 else u_max  # negative rates reduce a positive angle
+    hi = u_return if delta0 < 0.0 else u_max
+    return np.where(grid < 0.0, lo * grid, hi * grid)

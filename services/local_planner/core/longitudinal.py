@@ -35,6 +35,55 @@ def curvature_speed_limits(
     return np.minimum(v_max_path, np.minimum(v_curv, cap))
 
 
+def pursuit_curvature(x: float, y: float, travel_heading: float, gx: float, gy: float) -> float:
+    """The curvature of the arc from (x, y), tangent to the direction of travel, through the goal (gx, gy):
+    2 sin(alpha) / d, alpha the goal's bearing off the direction of travel, d its distance [1/m]; what the
+    vehicle has to steer to reach the lookahead goal (the regulated pure pursuit's measure)."""
+    dx, dy = gx - x, gy - y
+    d = math.hypot(dx, dy)
+    if d == 0.0:
+        return 0.0
+    alpha = math.atan2(dy, dx) - travel_heading
+    return 2.0 * math.sin(alpha) / d
+
+
+def steering_settle_limit(delta_now: float, kappa_goal: float, wheelbase_m: float, delta_max: float,
+                          u_return: float, u_rest: float, v_top: float, lag_s: float,
+                          heading_tolerance_rad: float) -> float:
+    """The highest speed at which bringing the steering from `delta_now` to the goal's curvature turns the
+    vehicle at most `heading_tolerance_rad` more (or less) than the goal's curvature would [m/s]; inf when no
+    change is due (docs/paper-readings.md, Stage 3: the steering-settle limit).
+
+    The change takes T(v) = lag + a / u_return + b / (u_rest (1 - v / v_top)): `a` of it back toward straight
+    at the fan's return-side rate, `b` away from straight at the speed-tapered rate of IV-B. The curvature
+    moves roughly linearly meanwhile, so the heading error it leaves is v T(v) |kappa_now - kappa_goal| / 2.
+    Solving v T(v) dk = 2 tol for v (T grows with v) gives the root below. A truck at full lock that
+    accelerates out of a corner overshoots its route's heading by that error; V-A's law looks only at the
+    path's curvature, never at the vehicle's. The planner takes the goal's curvature as `pursuit_curvature`
+    to the lookahead goal: the curvature the vehicle must steer to get back to its route.
+    """
+    delta_goal = min(max(math.atan(wheelbase_m * kappa_goal), -delta_max), delta_max)
+    d_kappa = abs(math.tan(delta_now) - math.tan(delta_goal)) / wheelbase_m
+    if delta_now * delta_goal < 0.0:  # through straight: all of |delta_now| back, all of |delta_goal| away
+        back, away = abs(delta_now), abs(delta_goal)
+    elif abs(delta_goal) < abs(delta_now):
+        back, away = abs(delta_now) - abs(delta_goal), 0.0
+    else:
+        back, away = 0.0, abs(delta_goal) - abs(delta_now)
+    e = 2.0 * heading_tolerance_rad
+    a = (lag_s + (back / u_return if back > 0.0 else 0.0)) * d_kappa  # the speed-independent part of T dk
+    if u_rest <= 0.0 or v_top <= 0.0:
+        return math.inf if a <= 0.0 else e / a
+    b = away / u_rest * d_kappa
+    if a <= 0.0 and b <= 0.0:
+        return math.inf
+    # v a + v b / (1 - v / v_top) = e  <=>  (a / v_top) v^2 - (a + b + e / v_top) v + e = 0, smaller root.
+    q = a + b + e / v_top
+    if a <= 0.0:
+        return e / q
+    return (q - math.sqrt(q * q - 4.0 * a * e / v_top)) / (2.0 * a / v_top)
+
+
 def effective_distance(
     d_arc: float, margin_m: float, t_react_s: float, speed: float,
     danger: bool = False, forward_distance_m: float | None = None, clearance_m: float = 0.0,

@@ -52,6 +52,9 @@ class ContextParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     v_max_reverse_mps: Annotated[float, _m(0.01, 10.0)] = 0.5
     v_min_mps: Annotated[float, _m(0.0, 5.0)] = 0.2
     curvature_alpha: Annotated[float, _m(0.0, 100.0)] = 2.0  # V-A alpha [m]
+    # Steering-settle limit (docs/paper-readings.md, Stage 3): the heading error that bringing the steering to
+    # the goal's curvature may leave at the speed planned; smaller is slower into and out of tight turns.
+    steer_settle_heading_rad: Annotated[float, _m(0.001, math.pi)] = 0.2
     stop_margin_m: Annotated[float, _m(0.0, 20.0)] = 1.5  # V-B d_margin at the path end
     cusp_margin_m: Annotated[float, _m(0.0, 5.0)] = 0.0  # d_margin at a direction change
     reaction_time_s: Annotated[float, _m(0.0, 5.0)] = 0.5  # V-B T_react

@@ -271,8 +271,8 @@ class Planner:
         travel = s.psi + (math.pi if direction < 0 else 0.0)
         speed = s.v * direction  # speed along the active direction
         t1 = clock()
-        data, sat = self._tile_integral(tile)
-        blockage = blockage_ahead(pp, ptr, s.x, s.y, tile, sat, self.footprint(tile.resolution_m),
+        index = self._tile_integral(tile)
+        blockage = blockage_ahead(pp, ptr, s.x, s.y, tile, index, self.footprint(tile.resolution_m),
                                   self.params.context.corridor_half_width_m, self._blockage_horizon(s.v))
         L, goal = self._lookahead(pp, limits, tile, s, ptr, travel, blockage)
         t2 = clock()
@@ -297,7 +297,7 @@ class Planner:
         t4 = clock()
         ro = self._rollouts(s, direction, speed, d_eff, v_along, ref)
         t5 = clock()
-        table, traj = self._select(ro, ref, tile, data, sat, goal, L, d_eff)
+        table, traj = self._select(ro, ref, tile, index, goal, L, d_eff)
         t6 = clock()
         completion, st = self._completion(pp, st, s, goal, travel)
         t7 = clock()
@@ -393,12 +393,10 @@ class Planner:
         t_s = speed / veh.comfort_decel_mps2 + ctx.reaction_time_s
         return int(min(n_horizon, max(math.ceil(t_s / dt), math.ceil(0.5 / dt))))
 
-    def _tile_integral(self, tile: TileIn) -> tuple[np.ndarray, np.ndarray]:
-        """The tile as the kernels take it and its free-cell integral (the sweep's shortcut), once per cycle."""
-        sat = self._ws.sat(*tile.data.shape)
+    def _tile_integral(self, tile: TileIn) -> kernels.TileIndex:
+        """The tile as the sweep reads it (its row maxima and free-cell integral), once per cycle."""
         data = np.ascontiguousarray(tile.data)
-        kernels.free_cell_integral(data, sat)
-        return data, sat
+        return kernels.tile_index(data, self.footprint(tile.resolution_m).levels, self._ws.sat(*data.shape))
 
     def _braking(self, pp: PreparedPath, ptr: int, speed: float, goal: LookaheadGoal,
                  threat: ThreatIn, blockage: Blockage | None) -> tuple[float, BrakingDecision]:
@@ -442,7 +440,7 @@ class Planner:
                                    sum_e)
         return _Rollouts(u_max, rates, v_signed, n_steps, tx, ty, tpsi, tdelta, sum_e, c_max, c_obs, i_max, status)
 
-    def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, data: np.ndarray, sat: np.ndarray,
+    def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, index: kernels.TileIndex,
                 goal: LookaheadGoal, L: float, d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
         """Stage 6: footprint SDF sweep, hard cut, route corridor, cost terms, adaptive weights, choice.
 
@@ -450,8 +448,8 @@ class Planner:
         ctx, opt = self.params.context, self.params.optimizer
         fp = self.footprint(tile.resolution_m)
         n_steps, tx, ty, tpsi = ro.n_steps, ro.x, ro.y, ro.psi
-        kernels.sweep_candidates(tx, ty, tpsi, n_steps, data, sat, float(tile.center_x), float(tile.center_y),
-                                 float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
+        kernels.sweep_candidates(tx, ty, tpsi, n_steps, index.row_max, index.sat, float(tile.center_x),
+                                 float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                                  bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max, ro.i_max, ro.c_obs,
                                  ro.status)
         # The corridor: a vehicle already outside it (a detour's end, a localization jump) may keep its

@@ -28,7 +28,10 @@ Choices the brief left open:
   except in EMERGENCY_STOP (completion counts once the brake is released).
 - The emergency brake abandons a replan in flight; if the planner is still
   blocked after the brake is released, a new wait (and replan) starts.
-- A planner hold other than `no_feasible_trajectory` or `blocked` (stale_state,
+- `off_route` (at rest where its route ends, but out of reach of the end point:
+  the vehicle swung wide and would wait there for good) is waited out and
+  replanned from the current pose like `no_feasible_trajectory`.
+- A planner hold other than `no_feasible_trajectory`, `blocked` or `off_route` (stale_state,
   no_sdf, stale_sdf, no_path, emergency_brake without our flag, unknown reasons)
   lasting longer than `stall_timeout_s` FAILS the mission.
 - `blocked` (the route ahead is blocked within the corridor) is waited out
@@ -70,7 +73,8 @@ RECOVERING = "RECOVERING"
 
 NO_FEASIBLE = "no_feasible_trajectory"
 BLOCKED = "blocked"
-RECOVERABLE = (NO_FEASIBLE, BLOCKED)  # holds the mission waits out, then replans
+OFF_ROUTE = "off_route"  # at rest where its route ends, out of reach of the end point
+RECOVERABLE = (NO_FEASIBLE, BLOCKED, OFF_ROUTE)  # holds the mission waits out, then replans
 DEFAULT_CONTEXT = "open_area_following"
 _IN_PROGRESS = (PLANNING, EXECUTING, PAUSED, EMERGENCY_STOP)
 _PLANNER_ACTIVE = (EXECUTING, EMERGENCY_STOP)
