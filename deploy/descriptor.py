@@ -18,6 +18,7 @@ from msgspec import Meta
 
 from common import keys
 from common.config import ConfigError, load_toml, resolve_named
+from deploy.scheduling import POLICIES
 
 DESCRIPTOR_DIR = Path(__file__).resolve().parent / "descriptors"
 
@@ -64,12 +65,16 @@ class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # How the services join: peers (direct links where possible) or clients (all via the router).
     mode: str = "peer"
     lease_ms: Annotated[int, Meta(ge=100, le=60_000)] = 1000
+    # The router carries the e-brake between the threat service and the planner: realtime by default.
+    router_scheduling: str = "realtime"
 
     def __post_init__(self) -> None:
         try:
             _, port = split_endpoint(self.router)
         except ValueError as exc:
             raise ValueError(f"bus.router: {exc}") from None
+        if self.router_scheduling not in POLICIES:
+            raise ValueError(f"bus.router_scheduling {self.router_scheduling!r} must be one of {POLICIES}")
         if self.mode not in MODES:
             raise ValueError(f"bus.mode {self.mode!r} must be one of {MODES}")
         if port == 0 and not self.start_router:
@@ -87,10 +92,13 @@ class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     vehicles: list[Id] = []  # []: every vehicle of the descriptor
     host: str = "edge"  # where it runs in a distributed deployment: one of HOSTS
     start_timeout_s: Annotated[float, Meta(gt=0.0, le=600.0)] = 30.0
+    scheduling: str = "normal"  # one of scheduling.POLICIES (deploy/scheduling.py)
 
     def __post_init__(self) -> None:
         if self.host not in HOSTS:
             raise ValueError(f"process {self.name!r}: host {self.host!r} must be one of {HOSTS}")
+        if self.scheduling not in POLICIES:
+            raise ValueError(f"process {self.name!r}: scheduling {self.scheduling!r} must be one of {POLICIES}")
         if self.module and not _MODULE.match(self.module):
             raise ValueError(f"process {self.name!r}: module {self.module!r} is not a dotted module name")
 

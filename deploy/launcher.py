@@ -38,6 +38,7 @@ from common import keys, lifeline, logs
 from common.bus import Bus, BusConfig
 from common.config import ConfigError
 from common.scenario import Scenario, load_scenario
+from deploy.scheduling import apply as apply_scheduling
 from deploy.descriptor import (
     Descriptor,
     ProcessSpec,
@@ -215,6 +216,7 @@ class Deployment:
                  "--lease-ms", str(self.descriptor.bus.lease_ms)],
                 alive_keys=[],
                 start_timeout_s=ROUTER_START_TIMEOUT_S,
+                scheduling=self.descriptor.bus.router_scheduling,
             )
             self._wait_started(router, lambda: tcp_reachable(host, port))
         elif not tcp_reachable(host, port, timeout_s=2.0):
@@ -230,6 +232,7 @@ class Deployment:
                 self._process_args(proc),
                 alive_keys=self.descriptor.alive_keys(proc),
                 start_timeout_s=proc.start_timeout_s,
+                scheduling=proc.scheduling,
             )
             self._wait_started(child, lambda c=child: self._liveliness.all_up(c.alive_keys))
 
@@ -247,7 +250,8 @@ class Deployment:
                 args += ["--descriptor", self.descriptor.source]
         return args + list(proc.args)
 
-    def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float) -> Child:
+    def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float,
+               scheduling: str = "normal") -> Child:
         child = Child(name, [sys.executable, *args], self.log_dir / f"{name}.log", alive_keys, start_timeout_s)
         env = dict(os.environ, PYTHONUNBUFFERED="1", **lifeline.parent_pid_env())
         # Children import the stack from this checkout even when it is not installed.
@@ -258,6 +262,11 @@ class Deployment:
             child.popen = _FORK_THREAD.popen(
                 child.argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env, process_group=0
             )
+        refused = apply_scheduling(child.popen.pid, scheduling)
+        if refused:
+            log_line = f"launcher: {name} asked for {scheduling} scheduling: {refused}\n"
+            with open(child.log_path, "a") as log:
+                log.write(log_line)
         self.children.append(child)
         return child
 
