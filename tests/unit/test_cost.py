@@ -6,14 +6,7 @@ import numpy as np
 import pytest
 
 from services.local_planner.core import kernels
-from services.local_planner.core.cost import (
-    evaluate_costs,
-    goal_cost,
-    heading_cost,
-    path_cost,
-    sigmoid_scale,
-    wrap_angle,
-)
+from services.local_planner.core.cost import evaluate_costs, sigmoid_scale
 
 
 def c_obs_of(point_costs, peak_threshold=0.5):
@@ -73,11 +66,33 @@ def test_a_cell_at_one_is_a_hard_cut():
     assert c_obs == pytest.approx(0.99)
 
 
+def terms(end=(0.0, 0.0, 0.0), goal=(0.0, 0.0, 0.0), sum_e=0.0, n_points=1, lookahead_m=1.0):
+    """The cost terms of one feasible candidate ending at `end` (x, y, psi)."""
+    one = lambda v: np.array([v])  # noqa: E731
+    c = evaluate_costs(one(end[0]), one(end[1]), one(end[2]), one(sum_e), n_points, one(0.0), np.array([True]),
+                       *goal, lookahead_m, 3.0, 3.0, 1.0, 1.0, 1.0, 1.0)
+    return c.goal[0], c.heading[0], c.path[0]
+
+
+def goal_cost(dist_m, lookahead_m):
+    return terms(end=(dist_m, 0.0, 0.0), lookahead_m=lookahead_m)[0]
+
+
+def heading_cost(err_rad):
+    return terms(end=(0.0, 0.0, err_rad))[1]
+
+
+def path_cost(sum_e_m, n_points, lookahead_m):
+    return terms(sum_e=sum_e_m, n_points=n_points, lookahead_m=lookahead_m)[2]
+
+
 def test_goal_cost():
     # 1 - exp(-d^2 / (2 L^2)): d = 3, L = 3 -> 1 - exp(-0.5) = 0.3934693; at the goal 0.
     assert goal_cost(3.0, 3.0) == pytest.approx(1 - math.exp(-0.5))
     assert goal_cost(3.0, 3.0) == pytest.approx(0.3934693, rel=1e-6)
     assert goal_cost(0.0, 3.0) == 0.0
+    # The distance in the plane: (3, 4) from a goal at (0, 0) is 5 m.
+    assert terms(end=(3.0, 4.0, 0.0), lookahead_m=5.0)[0] == pytest.approx(1 - math.exp(-0.5))
 
 
 def test_heading_cost_with_wrap():
@@ -89,7 +104,9 @@ def test_heading_cost_with_wrap():
     assert heading_cost(3 * math.pi / 2) == pytest.approx(0.1175031, rel=1e-6)
     # 180 deg is the maximum: 1 - exp(-1/2).
     assert heading_cost(math.pi) == pytest.approx(1 - math.exp(-0.5))
-    assert wrap_angle(-3 * math.pi / 2) == pytest.approx(math.pi / 2)
+    # The error is psi_end - psi_goal: -3 pi / 2 from the goal's heading wraps to pi / 2.
+    assert terms(end=(0.0, 0.0, 0.25), goal=(0.0, 0.0, 0.25 + 3 * math.pi / 2))[1] == pytest.approx(0.1175031,
+                                                                                                    rel=1e-6)
 
 
 def test_path_cost():

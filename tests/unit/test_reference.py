@@ -7,25 +7,33 @@ import pytest
 
 from services.local_planner.core.inputs import path_from_lists
 from services.local_planner.core.path import prepare_path
-from services.local_planner.core.reference import arc_profile, projected_arc, reference_trajectory
+from services.local_planner.core.reference import projected_arc, reference_trajectory
 from tests import factories
+
+
+def arc_profile(v, dt, t_predict_s, lookahead_m):
+    """The reference's s_k on a straight 10 m path from its start, so r_k lies at x = s_k."""
+    pp = prepare_path(factories.straight_path(10.0, 0.5))
+    ref = reference_trajectory(pp, 0, 0.0, 0.0, np.array(v), dt, t_predict_s, lookahead_m, 0.5)
+    assert ref.x.tolist() == pytest.approx(ref.s.tolist())
+    return ref.s
 
 
 def test_trapezoidal_arc():
     # s_k = s_{k-1} + (v_{k-1} + v_k) dt / 2, dt = 0.5:
     # s1 = (1.0 + 1.2)/2 * 0.5 = 0.55; s2 = 0.55 + (1.2 + 1.4)/2 * 0.5 = 1.2; s3 = 1.2 + 0.75 = 1.95.
-    s = arc_profile(np.array([1.0, 1.2, 1.4, 1.6]), 0.5, 10, 100.0)
+    s = arc_profile([1.0, 1.2, 1.4, 1.6], 0.5, 5.0, 100.0)
     assert s.tolist() == pytest.approx([0.0, 0.55, 1.2, 1.95])
 
 
 def test_arc_capped_at_the_lookahead():
-    s = arc_profile(np.array([1.0, 1.2, 1.4, 1.6]), 0.5, 10, 1.5)
+    s = arc_profile([1.0, 1.2, 1.4, 1.6], 0.5, 5.0, 1.5)
     assert s.tolist() == pytest.approx([0.0, 0.55, 1.2, 1.5])
 
 
 def test_arc_held_after_the_horizon():
     # T_predict / dt = 1 step: the reference holds at s1 = 0.55 afterwards.
-    s = arc_profile(np.array([1.0, 1.2, 1.4, 1.6]), 0.5, 1, 100.0)
+    s = arc_profile([1.0, 1.2, 1.4, 1.6], 0.5, 0.5, 100.0)
     assert s.tolist() == pytest.approx([0.0, 0.55, 0.55, 0.55])
 
 

@@ -15,25 +15,28 @@ a shelf end beside a turn ahead never counts, which a straight ray would.
 Only what the tile shows is checked (a shifted footprint off the tile ends the
 search: unknown is not reported as blocked, the sweep's hard cut still treats
 it as not free). The footprint cost of every (point, offset) pose is the
-stage 6 sweep kernel itself, each pose a one-step track.
+stage 6 sweep kernel itself, each pose a one-step track; the poses, and the
+corridor's distances to the route, are compiled (`route_kernels`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from services.local_planner.core import kernels
+from services.local_planner.core import kernels, route_kernels
 from services.local_planner.core.footprint import Footprint
 from services.local_planner.core.inputs import TileIn
 from services.local_planner.core.path import PreparedPath
 
 MAX_OFFSETS = 21  # lateral offsets tried per route pose (odd: the centre line is one)
-OFFSETS_PER_ROUND = 4  # offsets tried at once for the poses not yet found passable
+POSES_PER_ROUND = 4  # route poses blocked on the centre line whose shifted footprints are swept at once
 COARSE_MAX_M = 1.0  # the longest step between route poses before refinement [m]
 CORRIDOR_STRIDE = 2  # rollout steps between corridor checks (0.2 s at 10 Hz)
+_ON_ROUTE = np.zeros(1)  # the offset of the centre-line check
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,14 @@ def lateral_offsets(corridor_half_width_m: float, resolution_m: float) -> np.nda
     return np.linspace(-corridor_half_width_m, corridor_half_width_m, max(n, 1))
 
 
+@functools.lru_cache(maxsize=16)
+def _side_offsets(corridor_half_width_m: float, resolution_m: float) -> np.ndarray:
+    """The nonzero lateral offsets, nearest the route first (fixed per parameter set; never written to)."""
+    offsets = lateral_offsets(corridor_half_width_m, resolution_m)
+    rest = offsets[np.argsort(np.abs(offsets), kind="stable")]
+    return np.ascontiguousarray(rest[rest != 0.0])
+
+
 def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: TileIn, index: kernels.TileIndex,
                    fp: Footprint, corridor_half_width_m: float, horizon_m: float = math.inf) -> Blockage | None:
     """The blockage on the active segment ahead of the vehicle (x, y), within `horizon_m` and what the tile
@@ -65,40 +76,30 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     p = pp.path
     start, end = int(pp.seg_start[pointer]), int(pp.seg_end[pointer])
     s_vehicle = along_track(pp, pointer, x, y)
-    s_seg = pp.s[start : end + 1]
     res = float(tile.resolution_m)
     length = float(fp.x.max() - fp.x.min())
     step = min(max(0.25 * length, res), COARSE_MAX_M)
-    s_coarse = s_vehicle + step * np.arange(1, int((min(float(s_seg[-1]), s_vehicle + horizon_m) - s_vehicle) / step) + 1)
-    if s_coarse.size == 0:
+    n_coarse = int((min(float(pp.s[end]), s_vehicle + horizon_m) - s_vehicle) / step)
+    if n_coarse <= 0:
         return None
-    psi_seg = np.unwrap(p.psi[start : end + 1])
-
-    def poses(s_q: np.ndarray):
-        return (np.interp(s_q, s_seg, p.x[start : end + 1]), np.interp(s_q, s_seg, p.y[start : end + 1]),
-                np.interp(s_q, s_seg, psi_seg))
-
-    offsets = lateral_offsets(corridor_half_width_m, res)
-    # Keep the poses whose every shifted footprint lies on the tile, up to the first that does not.
+    route = (pp.s[start : end + 1], p.x[start : end + 1], p.y[start : end + 1], pp.psi_unwrapped[start : end + 1])
+    # Poses are checked up to the first whose every shifted footprint is not on the tile.
     rows, cols = tile.data.shape
-    half_w, half_h = cols * res / 2.0, rows * res / 2.0
-    reach = fp.radius + math.hypot(fp.cx, fp.cy) + float(np.max(np.abs(offsets))) + res
-    xs, ys, psis = poses(s_coarse)
-    on_tile = (np.abs(xs - tile.center_x) <= half_w - reach) & (np.abs(ys - tile.center_y) <= half_h - reach)
-    n = int(np.argmin(on_tile)) if not on_tile.all() else s_coarse.size
-    if n == 0:
+    reach = fp.radius + math.hypot(fp.cx, fp.cy) + corridor_half_width_m + res
+    shown = (cols * res / 2.0 - reach, rows * res / 2.0 - reach)
+    sweep = (tile, index, fp, _side_offsets(corridor_half_width_m, res))
+    s_coarse = s_vehicle + step * np.arange(1, n_coarse + 1)
+    k, bx, by = _first_blocked(s_coarse, route, shown, *sweep)
+    if k < 0:
         return None
-    passable = _passable(xs[:n], ys[:n], psis[:n], offsets, tile, index, fp)
-    if passable.all():
-        return None
-    k = int(np.argmin(passable))
-    # Refine between the last passable pose (or the vehicle) and the first blocked one, a cell apart.
+    # Refine between the last passable pose (or the vehicle) and the first blocked one, a cell apart; the
+    # last fine pose is the coarse blocked one itself.
     lo = s_coarse[k - 1] if k > 0 else s_vehicle
     s_fine = np.linspace(lo, s_coarse[k], max(2, int(math.ceil((s_coarse[k] - lo) / res)) + 1))[1:]
-    fx, fy, fpsi = poses(s_fine)
-    fine = _passable(fx, fy, fpsi, offsets, tile, index, fp)
-    m = int(np.argmin(fine))  # the last fine pose is the coarse blocked one: always one
-    return Blockage(float(s_fine[m] - s_vehicle), float(fx[m]), float(fy[m]), fp.radius)
+    m, fx, fy = _first_blocked(s_fine[:-1], route, (math.inf, math.inf), *sweep)
+    if m < 0:
+        m, fx, fy = s_fine.size - 1, bx, by
+    return Blockage(float(s_fine[m] - s_vehicle), fx, fy, fp.radius)
 
 
 def along_track(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
@@ -113,67 +114,59 @@ def along_track(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
     return float(pp.s[pointer] + ((x - p.x[pointer]) * tx + (y - p.y[pointer]) * ty) / seg)
 
 
-def _passable(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn,
-              index: kernels.TileIndex, fp: Footprint) -> np.ndarray:
-    """Per pose: whether the footprint, shifted sideways by some offset, touches no cell >= 1.0.
+def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], tile: TileIn,
+                   index: kernels.TileIndex, fp: Footprint, offsets: np.ndarray) -> tuple[int, float, float]:
+    """The first of the route poses at arcs s_q that is not passable (the footprint, shifted sideways by some
+    offset, touches a cell >= 1.0 at every offset), and its route point; (-1, nan, nan) if none is. Poses past
+    the first the tile does not show (`shown`: how far from the tile centre a pose may lie) are not checked.
 
-    The route itself first: on a clear route that one check per pose is all (the usual cycle). Then the
-    offsets nearest the route, a few at a time, only for the poses still without a free one."""
-    free = _free(xs, ys, psis, np.zeros(1), tile, index, fp)[:, 0]
-    rest = offsets[np.argsort(np.abs(offsets), kind="stable")]
-    rest = rest[rest != 0.0]
-    for lo in range(0, rest.size, OFFSETS_PER_ROUND):
-        todo = np.flatnonzero(~free)
-        if todo.size == 0:
-            break
-        free[todo] = _free(xs[todo], ys[todo], psis[todo], rest[lo : lo + OFFSETS_PER_ROUND], tile, index,
-                           fp).any(axis=1)
-    return free
+    The route itself first, every pose in one sweep: on a clear route that is all (the usual cycle). Then
+    every offset of the poses blocked on it, a few poses at a time in order along the route."""
+    cx, cy = float(tile.center_x), float(tile.center_y)
+    tx, ty, tpsi = (np.empty((s_q.shape[0], 2)) for _ in range(3))
+    n = route_kernels.route_tracks(s_q, *route, _ON_ROUTE, shown[0], shown[1], cx, cy, tx, ty, tpsi)
+    if n == 0:
+        return -1, math.nan, math.nan
+    blocked = np.flatnonzero(~_free(tx[:n], ty[:n], tpsi[:n], tile, index, fp))
+    n_off = offsets.shape[0]
+    for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
+        poses = blocked[lo : lo + POSES_PER_ROUND]
+        sx, sy, spsi = (np.empty((poses.shape[0] * n_off, 2)) for _ in range(3))
+        route_kernels.route_tracks(s_q[poses], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, spsi)
+        free = _free(sx, sy, spsi, tile, index, fp).reshape(poses.shape[0], n_off).any(axis=1)
+        if not free.all():
+            i = int(poses[np.argmin(free)])
+            return i, float(tx[i, 0]), float(ty[i, 0])
+    return -1, math.nan, math.nan
 
 
-def _free(xs: np.ndarray, ys: np.ndarray, psis: np.ndarray, offsets: np.ndarray, tile: TileIn,
-          index: kernels.TileIndex, fp: Footprint) -> np.ndarray:
-    """(n_points, n_offsets): the shifted footprint touches no cell >= 1.0 (each pose a one-step sweep track)."""
-    nx, ny = -np.sin(psis), np.cos(psis)  # left normal of the body heading
-    n_pts, n_off = xs.size, offsets.size
-    n = n_pts * n_off
-    tx, ty, tpsi = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
-    tx[:, 1] = (xs[:, None] + nx[:, None] * offsets[None, :]).ravel()
-    ty[:, 1] = (ys[:, None] + ny[:, None] * offsets[None, :]).ravel()
-    tpsi[:, 1] = np.repeat(psis, n_off)
-    tx[:, 0], ty[:, 0], tpsi[:, 0] = tx[:, 1], ty[:, 1], tpsi[:, 1]
+def _free(tx: np.ndarray, ty: np.ndarray, tpsi: np.ndarray, tile: TileIn, index: kernels.TileIndex,
+          fp: Footprint) -> np.ndarray:
+    """Per one-step track (`route_kernels.route_tracks`): the footprint on its pose touches no cell >= 1.0, by
+    the stage 6 sweep itself."""
+    n = tx.shape[0]
     c_max, c_obs = np.empty(n), np.empty(n)
     i_max, status = np.empty(n, np.int64), np.empty(n, np.int64)
     kernels.sweep_candidates(tx, ty, tpsi, 1, index.row_max, index.sat, float(tile.center_x),
                              float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                              True, 1.0, c_max, i_max, c_obs, status)
-    return status.reshape(n_pts, n_off) == kernels.STATUS_FEASIBLE
+    return status == kernels.STATUS_FEASIBLE
 
 
-def corridor_excursion(tx: np.ndarray, ty: np.ndarray, ref_x: np.ndarray, ref_y: np.ndarray, n_horizon: int,
-                       stride: int = CORRIDOR_STRIDE) -> np.ndarray:
-    """Per candidate, the largest distance of its rollout from the route over the reference's horizon
-    (points 0..N_ref, every `stride`-th and the last; see `route_distance`). The distance to the route, not to
-    the reference point of the same step: a truck lagging the reference round a turn has not left its route."""
-    h = n_horizon + 1
-    ks = np.unique(np.append(np.arange(0, h, stride), h - 1))
-    return route_distance(tx[:, ks], ty[:, ks], ref_x, ref_y, n_horizon).max(axis=1)
+def hold_corridor(tx: np.ndarray, ty: np.ndarray, ref_x: np.ndarray, ref_y: np.ndarray, n_horizon: int,
+                  corridor_half_width_m: float, slack_m: float, status: np.ndarray) -> float:
+    """Stage 6's route corridor over the swept rollouts (Nc, N+1): marks in `status` the collision-free ones
+    that stray farther from the route than the bound `kernels.STATUS_OFF_CORRIDOR`, and returns the bound.
 
-
-def route_distance(px: np.ndarray, py: np.ndarray, ref_x: np.ndarray, ref_y: np.ndarray,
-                   n_horizon: int) -> np.ndarray:
-    """Distance of each point (any shape) to the polyline of the reference points 0..N_ref, which lie on the
-    route, its last segment extended as a ray (running on past the route's end is braking's matter)."""
-    h = n_horizon + 1
-    px, py = px[..., None], py[..., None]
-    ax, ay = ref_x[: h - 1], ref_y[: h - 1]
-    dx, dy = ref_x[1:h] - ax, ref_y[1:h] - ay
-    seg2 = dx * dx + dy * dy
-    keep = seg2 > 0.0
-    if not keep.any():  # a reference that does not move: distance to its point
-        return np.hypot(px[..., 0] - ref_x[0], py[..., 0] - ref_y[0])
-    ax, ay, dx, dy, seg2 = ax[keep], ay[keep], dx[keep], dy[keep], seg2[keep]
-    hi = np.ones_like(seg2)
-    hi[-1] = np.inf  # the last segment continues as a ray
-    t = np.clip(((px - ax) * dx + (py - ay) * dy) / seg2, 0.0, hi)
-    return np.hypot(px - (ax + t * dx), py - (ay + t * dy)).min(axis=-1)
+    A rollout's excursion is its largest distance from the route over points 0..N_ref, every
+    CORRIDOR_STRIDE-th and the last: the distance to the route (the polyline of the reference points, which
+    lie on it, its last segment a ray: running on past the route's end is braking's matter), not to the
+    reference point of the same step, since a truck lagging the reference round a turn has not left its route.
+    The bound is the corridor, or where the vehicle is now plus `slack_m` if that is farther out (it may keep
+    its deviation, never grow it, so it can always steer back); when no collision-free rollout stays within
+    it, the least straying one plus the slack (the vehicle is already headed out and cannot turn back in time:
+    a hard stop mid-manoeuvre is worse than steering back)."""
+    excursion = np.empty(tx.shape[0])
+    return route_kernels.hold_corridor(tx, ty, ref_x, ref_y, int(n_horizon), CORRIDOR_STRIDE,
+                                       float(corridor_half_width_m), float(slack_m), status,
+                                       kernels.STATUS_FEASIBLE, kernels.STATUS_OFF_CORRIDOR, excursion)

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.local_planner.core import route_kernels
+
 ZONE_EMERGENCY = "emergency"
 ZONE_PROPORTIONAL = "proportional"
 ZONE_ACCELERATE = "accelerate"
@@ -140,12 +142,9 @@ def severity_modulation(v_target: float, severity: float, v_min: float, gain: fl
 
 def speed_profile(speed0: float, decision: BrakingDecision, dt: float, lookahead_m: float, max_steps: int) -> np.ndarray:
     """v_k, k = 0..N: v_{k+1} moves from v_k toward v_goal by |a| dt (IV-D's clamp), and
-    N is the first step count whose arc sum_k |v_k| dt reaches L, at most max_steps."""
-    k = np.arange(max_steps + 1, dtype=np.float64)
-    reach = np.abs(decision.accel_mps2) * dt * k
-    gap = decision.v_goal - speed0
-    v = speed0 + np.clip(gap, -reach, reach)
-    arc = np.cumsum(np.abs(v[:-1]) * dt)  # arc after step k+1 uses v_k
-    hit = np.nonzero(arc >= lookahead_m)[0]
-    n = int(hit[0]) + 1 if hit.shape[0] else max_steps
-    return np.ascontiguousarray(v[: n + 1])
+    N is the first step count whose arc sum_k |v_k| dt reaches L, at most max_steps (compiled:
+    `route_kernels.speed_profile`)."""
+    v = np.empty(max_steps + 1)
+    n = route_kernels.speed_profile(float(speed0), float(decision.accel_mps2), float(decision.v_goal), float(dt),
+                                    float(lookahead_m), int(max_steps), v)
+    return v[: n + 1]

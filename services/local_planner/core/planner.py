@@ -19,8 +19,8 @@ from typing import Callable, NamedTuple
 import msgspec
 import numpy as np
 
-from services.local_planner.core import kernels
-from services.local_planner.core.blockage import Blockage, blockage_ahead, corridor_excursion, route_distance
+from services.local_planner.core import kernels, route_kernels
+from services.local_planner.core.blockage import Blockage, blockage_ahead, hold_corridor
 from services.local_planner.core.candidates import shaped_rates, steering_rate_bound
 from services.local_planner.core.completion import CompletionResult, evaluate_completion, is_behind, progress_metric
 from services.local_planner.core.cost import Costs, evaluate_costs
@@ -218,6 +218,7 @@ class Planner:
         self._ws = _Workspace()
         if warm:
             kernels.warm_up()  # no compilation ever happens inside a cycle
+            route_kernels.warm_up()
 
     # -- helpers -----------------------------------------------------------
     def footprint(self, resolution_m: float) -> Footprint:
@@ -453,19 +454,9 @@ class Planner:
                                  bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max, ro.i_max, ro.c_obs,
                                  ro.status)
         # The corridor: a vehicle already outside it (a detour's end, a localization jump) may keep its
-        # deviation, never grow it, so it can always steer back.
+        # deviation, never grow it, so it can always steer back; it never empties the candidates by itself.
         n_check = self._corridor_steps(abs(float(ro.v_signed[0])), ref.n_horizon)
-        excursion = corridor_excursion(tx, ty, ref.x, ref.y, n_check)
-        now_off = float(route_distance(tx[:1, 0], ty[:1, 0], ref.x, ref.y, n_check)[0])  # where it is now
-        bound = max(ctx.corridor_half_width_m, now_off + CORRIDOR_SLACK_M)
-        clear = ro.status == kernels.STATUS_FEASIBLE
-        if clear.any() and not (excursion[clear] <= bound).any():
-            # Every collision-free candidate leaves the corridor: the vehicle is already headed out (it
-            # cannot turn back in time at this speed). A hard stop in mid-manoeuvre is worse than steering
-            # back: keep the ones that stray least.
-            bound = float(excursion[clear].min()) + CORRIDOR_SLACK_M
-        off = clear & (excursion > bound)
-        ro.status[off] = kernels.STATUS_OFF_CORRIDOR
+        hold_corridor(tx, ty, ref.x, ref.y, n_check, ctx.corridor_half_width_m, CORRIDOR_SLACK_M, ro.status)
         feasible = ro.status == kernels.STATUS_FEASIBLE
         costs = evaluate_costs(tx[:, n_steps], ty[:, n_steps], tpsi[:, n_steps], ro.sum_e, ref.n_horizon + 1, ro.c_obs,
                                feasible, goal.x, goal.y, goal.psi, L, d_eff, ctx.d_threshold_m,

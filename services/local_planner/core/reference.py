@@ -2,9 +2,10 @@
 
 s(t_k) by trapezoidal integration of the shared speed profile, capped at the
 lookahead distance L and at T_predict; each s(t_k) is located on the path by
-segment walking (np.interp on cumulative arc) from the vehicle's projection
-onto the path, with sub-segment interpolation of position, heading,
-curvature and steering angle. The reference is {r_k} for k = 0..N_ref
+segment walking (np.interp's arithmetic on cumulative arc) from the vehicle's
+projection onto the path, with sub-segment interpolation of position, heading,
+curvature and steering angle; compiled, `route_kernels.reference_points`.
+The reference is {r_k} for k = 0..N_ref
 (N_ref = min(T_predict / dt, the profile's steps)); the deviation sum of IV-E
 runs over the same k, so candidate points past the horizon are not compared.
 (Holding the last point for them, as first written, gave every candidate the
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from services.local_planner.core import route_kernels
 from services.local_planner.core.path import PreparedPath
 
 
@@ -31,6 +33,7 @@ class Reference:
     kappa: np.ndarray
     delta: np.ndarray
     n_horizon: int  # N_ref: reference steps before it holds
+    s: np.ndarray  # s_k: arc of r_k from the vehicle's projection, capped at L and held after N_ref [m]
 
     def compared(self) -> tuple[np.ndarray, np.ndarray]:
         """x, y with NaN past the horizon: the points the rollout kernel compares against."""
@@ -54,31 +57,19 @@ def projected_arc(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
     return float(pp.s[pointer] + min(max(along, 0.0), seg))
 
 
-def arc_profile(v_abs: np.ndarray, dt: float, n_horizon: int, lookahead_m: float) -> np.ndarray:
-    """s_k = s_{k-1} + (v_{k-1} + v_k) dt / 2 for k <= n_horizon, capped at L, then held."""
-    n = v_abs.shape[0] - 1
-    s = np.empty(n + 1)
-    s[0] = 0.0
-    steps = 0.5 * (v_abs[:-1] + v_abs[1:]) * dt
-    s[1:] = np.cumsum(steps)
-    h = min(n_horizon, n)
-    s[h + 1 :] = s[h]
-    return np.minimum(s, lookahead_m)
-
-
 def reference_trajectory(
     pp: PreparedPath, pointer: int, x: float, y: float, v_abs: np.ndarray, dt: float,
     t_predict_s: float, lookahead_m: float, wheelbase_m: float,
 ) -> Reference:
+    """s_k = s_{k-1} + (v_{k-1} + v_k) dt / 2 for k <= N_ref, capped at L, then held; r_k on the active segment
+    at the projection's arc + s_k (held at the segment's end). `v_abs` is the speed magnitude profile."""
     n_horizon = max(1, int(round(t_predict_s / dt)))
-    s_rel = arc_profile(v_abs, dt, n_horizon, lookahead_m)
     start = int(pp.seg_start[pointer])
     end = int(pp.seg_end[pointer])
-    s_seg = pp.s[start : end + 1]
-    s_q = projected_arc(pp, pointer, x, y) + s_rel  # np.interp holds at the segment end
     p = pp.path
-    rx = np.interp(s_q, s_seg, p.x[start : end + 1])
-    ry = np.interp(s_q, s_seg, p.y[start : end + 1])
-    rpsi = np.interp(s_q, s_seg, pp.psi_unwrapped[start : end + 1])
-    rk = np.interp(s_q, s_seg, p.kappa[start : end + 1])
-    return Reference(rx, ry, rpsi, rk, np.arctan(wheelbase_m * rk), min(n_horizon, v_abs.shape[0] - 1))
+    s, rx, ry, rpsi, rk, rdelta = np.empty((6, v_abs.shape[0]))  # fresh each cycle: the diagnostics keep them
+    route_kernels.reference_points(np.ascontiguousarray(v_abs, dtype=np.float64), float(dt), n_horizon,
+                                   float(lookahead_m), projected_arc(pp, pointer, x, y), pp.s[start : end + 1],
+                                   p.x[start : end + 1], p.y[start : end + 1], pp.psi_unwrapped[start : end + 1],
+                                   p.kappa[start : end + 1], float(wheelbase_m), s, rx, ry, rpsi, rk, rdelta)
+    return Reference(rx, ry, rpsi, rk, rdelta, min(n_horizon, v_abs.shape[0] - 1), s)

@@ -1,0 +1,278 @@
+"""Compiled per-cycle work around the stage 5-6 kernels: the speed profile, the reference on the path, the
+route poses of the blockage search, the route corridor and the cost terms.
+
+The numba boundary of docs/style.md, 3: contiguous arrays and scalars in, preallocated outputs, no Structs,
+no logging; `cache=True` and `nogil=True` (the e-brake callback runs in the same process), and `warm_up()`
+compiles them before the first cycle. Each is a few microseconds of work, so none is parallel: starting the
+thread pool would cost more than it saves. No fastmath: each computes its numpy predecessor's expressions in
+the same order, so results are the same to the bit, except where libm's exp, atan, atan2 and hypot differ
+from numpy's vectorised ones in the last bit.
+
+Nothing here calls into `core/kernels.py` (numba's disk cache would not notice a change there): the
+blockage search hands its route poses to the stage 6 sweep itself, as one-step tracks (`route_tracks`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+
+@nb.njit(cache=True, nogil=True)
+def _segment_at(xp, x, j):  # pragma: no cover - compiled
+    """The largest j with xp[j] <= x (xp non-decreasing; 0 when x < xp[0]), walked from the guess j."""
+    n = xp.shape[0]
+    j = min(max(j, 0), n - 1)
+    while j > 0 and xp[j] > x:
+        j -= 1
+    while j < n - 1 and xp[j + 1] <= x:
+        j += 1
+    return j
+
+
+@nb.njit(cache=True, nogil=True)
+def _interp(xp, fp, x, j):  # pragma: no cover - compiled
+    """np.interp(x, xp, fp) operation for operation, j = _segment_at(xp, x, ...): held at both ends."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x < xp[0]:
+        return fp[0]
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if j == n - 1:
+        return fp[j]
+    x0 = xp[j]  # one read each: repeated reads after a branch cost more than the arithmetic
+    x1 = xp[j + 1]
+    f0 = fp[j]
+    f1 = fp[j + 1]
+    if x0 == x:
+        return f0
+    slope = (f1 - f0) / (x1 - x0)
+    r = slope * (x - x0) + f0
+    if r != r:  # NaN from one side (an infinite slope): numpy tries the other
+        r = slope * (x - x1) + f1
+        if r != r and f0 == f1:
+            r = f0
+    return r
+
+
+@nb.njit(cache=True, nogil=True)
+def speed_profile(speed0, accel, v_goal, dt, lookahead_m, max_steps, out_v):  # pragma: no cover - compiled
+    """Stage 3's shared profile into out_v[0..N] (out_v holds max_steps + 1); returns N.
+
+    v_k = v_0 + clip(v_goal - v_0, -|a| dt k, |a| dt k); N is the first step count whose arc
+    sum_{k<N} |v_k| dt reaches L, at most max_steps."""
+    rate = abs(accel) * dt
+    gap = v_goal - speed0
+    arc = 0.0  # sum_{i<k} |v_i| dt
+    for k in range(max_steps + 1):
+        reach = rate * k
+        lo = -reach
+        c = gap if gap > lo else lo  # numpy's clip, ties included
+        c = c if c < reach else reach
+        out_v[k] = speed0 + c
+        if k > 0 and arc >= lookahead_m:
+            return k
+        arc += abs(out_v[k]) * dt
+    return max_steps
+
+
+@nb.njit(cache=True, nogil=True)
+def reference_points(  # pragma: no cover - compiled
+    v_abs, dt, n_horizon, lookahead_m,   # (N+1,) speed magnitudes; N_ref steps; the arc cap L [m]
+    s0,                                  # arc of the vehicle's projection onto the path [m]
+    s_seg, seg_x, seg_y, seg_psi, seg_kappa,  # the active segment's waypoints: arc, pose, curvature
+    wheelbase,
+    out_s, out_x, out_y, out_psi, out_kappa, out_delta,  # (N+1,)
+):
+    """Stage 4: s_k trapezoidal on the profile up to N_ref, capped at L, held after; r_k on the segment at
+    s0 + s_k (held at its end); delta_k = atan(wheelbase kappa_k)."""
+    n = v_abs.shape[0] - 1
+    h = min(n_horizon, n)
+    s = 0.0
+    j = 0
+    for k in range(n + 1):
+        if 1 <= k <= h:
+            s += 0.5 * (v_abs[k - 1] + v_abs[k]) * dt
+        s_k = min(s, lookahead_m)
+        out_s[k] = s_k
+        q = s0 + s_k
+        j = _segment_at(s_seg, q, j)
+        out_x[k] = _interp(s_seg, seg_x, q, j)
+        out_y[k] = _interp(s_seg, seg_y, q, j)
+        out_psi[k] = _interp(s_seg, seg_psi, q, j)
+        kappa = _interp(s_seg, seg_kappa, q, j)
+        out_kappa[k] = kappa
+        out_delta[k] = math.atan(wheelbase * kappa)
+
+
+@nb.njit(cache=True, nogil=True)
+def route_tracks(  # pragma: no cover - compiled
+    s_q,                            # (n,) arcs along the path, ascending [m]
+    s_seg, seg_x, seg_y, seg_psi,   # the active segment's waypoints: arc [m], position, unwrapped heading
+    offsets,                        # (n_off,) lateral offsets, left of the route positive [m]
+    lim_x, lim_y, tile_cx, tile_cy,  # a pose is shown by the tile while |x - cx| <= lim_x, |y - cy| <= lim_y
+    out_x, out_y, out_psi,          # (n * n_off, 2): one-step sweep tracks, row i * n_off + j
+):
+    """The route poses at s_q, each shifted sideways by every offset, as one-step tracks for the stage 6 sweep
+    (both points the shifted pose: the sweep reads point 1). Stops at the first pose the tile does not
+    show; returns how many poses were written."""
+    n_off = offsets.shape[0]
+    j = 0
+    for i in range(s_q.shape[0]):
+        s = s_q[i]
+        j = _segment_at(s_seg, s, j)
+        x = _interp(s_seg, seg_x, s, j)
+        y = _interp(s_seg, seg_y, s, j)
+        psi = _interp(s_seg, seg_psi, s, j)
+        if not (abs(x - tile_cx) <= lim_x and abs(y - tile_cy) <= lim_y):
+            return i
+        nx = -math.sin(psi)  # left normal of the body heading
+        ny = math.cos(psi)
+        for m in range(n_off):
+            r = i * n_off + m
+            out_x[r, 0] = out_x[r, 1] = x + nx * offsets[m]
+            out_y[r, 0] = out_y[r, 1] = y + ny * offsets[m]
+            out_psi[r, 0] = out_psi[r, 1] = psi
+    return s_q.shape[0]
+
+
+@nb.njit(cache=True, nogil=True)
+def _route_distance(px, py, ref_x, ref_y, last):  # pragma: no cover - compiled
+    """Distance of (px, py) to the polyline of ref points 0..last+1 (zero-length segments skipped), its last
+    segment, `last`, extended as a ray; -1 for `last` when no segment has a length: the distance to point 0.
+
+    The nearest segment is found on squared distances; its distance is then numpy's hypot."""
+    if last < 0:
+        return math.hypot(px - ref_x[0], py - ref_y[0])
+    best = np.inf
+    ex = 0.0
+    ey = 0.0
+    for k in range(last + 1):
+        ax = ref_x[k]
+        ay = ref_y[k]
+        dx = ref_x[k + 1] - ax
+        dy = ref_y[k + 1] - ay
+        seg2 = dx * dx + dy * dy
+        if not seg2 > 0.0:
+            continue
+        t = ((px - ax) * dx + (py - ay) * dy) / seg2
+        t = t if t > 0.0 else 0.0
+        if k < last and not t < 1.0:
+            t = 1.0
+        rx = px - (ax + t * dx)
+        ry = py - (ay + t * dy)
+        d2 = rx * rx + ry * ry
+        if d2 < best:
+            best = d2
+            ex = rx
+            ey = ry
+    return math.hypot(ex, ey)
+
+
+@nb.njit(cache=True, nogil=True)
+def hold_corridor(  # pragma: no cover - compiled
+    tx, ty,                 # (Nc, N+1) rollouts; point 0 is the vehicle
+    ref_x, ref_y, n_horizon,  # the reference points 0..N_ref: the route
+    stride,                 # rollout steps between checks (and the last, N_ref)
+    corridor_m, slack_m,
+    status, clear, off,     # (Nc,) status codes: the collision-free code, the code for leaving the corridor
+    out_excursion,          # (Nc,) each collision-free rollout's largest distance from the route; NaN for others
+):
+    """Stage 6's route corridor: the bound is the corridor, or where the vehicle is now plus the slack if it is
+    outside; when no collision-free rollout stays within it, the least straying one plus the slack. Marks
+    the collision-free rollouts beyond the bound `off`; returns the bound."""
+    h = n_horizon + 1
+    stride = max(stride, 1)
+    last = -1
+    for k in range(h - 1):
+        dx = ref_x[k + 1] - ref_x[k]
+        dy = ref_y[k + 1] - ref_y[k]
+        if dx * dx + dy * dy > 0.0:
+            last = k
+    bound = max(corridor_m, _route_distance(tx[0, 0], ty[0, 0], ref_x, ref_y, last) + slack_m)
+    any_clear = False
+    any_within = False
+    least = np.inf
+    for i in range(tx.shape[0]):
+        if status[i] != clear:
+            out_excursion[i] = np.nan
+            continue
+        e = -np.inf
+        k = 0
+        while True:
+            d = _route_distance(tx[i, k], ty[i, k], ref_x, ref_y, last)
+            if d > e:
+                e = d
+            if k == h - 1:
+                break
+            k = min(k + stride, h - 1)
+        out_excursion[i] = e
+        any_clear = True
+        if e <= bound:
+            any_within = True
+        if e < least:
+            least = e
+    if any_clear and not any_within:
+        bound = least + slack_m
+    for i in range(tx.shape[0]):
+        if status[i] == clear and out_excursion[i] > bound:
+            status[i] = off
+    return bound
+
+
+@nb.njit(cache=True, nogil=True)
+def candidate_costs(  # pragma: no cover - compiled
+    end_x, end_y, end_psi, sum_e, n_points, c_obs, feasible,  # (Nc,) per candidate; n_points divides Sigma_e
+    goal_x, goal_y, goal_psi, lookahead_m,
+    w_goal, w_heading, w_path, w_obs,  # the adapted goal and heading weights, the fixed path and obstacle ones
+    out_goal, out_heading, out_path, out_obs, out_total,  # (Nc,)
+):
+    """Stage 6's four terms and total (VII-A, VII-B); +inf where infeasible. Returns the chosen candidate, the
+    lowest total with ties to the lowest index, or -1 when none is feasible."""
+    two_l2 = 2.0 * lookahead_m**2
+    two_pi2 = 2.0 * math.pi**2
+    chosen = -1
+    best = np.inf
+    for i in range(end_x.shape[0]):
+        d = math.hypot(end_x[i] - goal_x, end_y[i] - goal_y)
+        cg = 1.0 - math.exp(-(d**2) / two_l2)
+        a = end_psi[i] - goal_psi
+        e = math.atan2(math.sin(a), math.cos(a))  # wrapped to [-pi, pi]
+        ch = 1.0 - math.exp(-(e**2) / two_pi2)
+        z = 20.0 * (sum_e[i] / n_points) / lookahead_m
+        cp = 1.0 - math.exp(-0.5 * z**2)
+        co = c_obs[i]
+        co = co if co > 0.0 else 0.0
+        co = co if co < 1.0 else 1.0
+        out_goal[i] = cg
+        out_heading[i] = ch
+        out_path[i] = cp
+        out_obs[i] = co
+        if feasible[i]:
+            total = w_goal * cg + w_heading * ch + w_path * cp + w_obs * co
+            if chosen < 0 or total < best:
+                chosen = i
+                best = total
+        else:
+            total = np.inf
+        out_total[i] = total
+    return chosen
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) every kernel here for the types the cycle passes."""
+    v = np.ones(3)
+    speed_profile(0.5, 0.5, 1.0, 0.1, 1.0, 2, np.empty(3))
+    s = np.array([0.0, 1.0])
+    reference_points(v, 0.1, 2, 1.0, 0.0, s, s, s, s, s, 0.5, *(np.empty(3) for _ in range(6)))
+    tracks = [np.empty((2, 2)) for _ in range(3)]
+    route_tracks(s, s, s, s, s, np.zeros(1), 1.0, 1.0, 0.0, 0.0, *tracks)
+    tx = np.zeros((2, 3))
+    hold_corridor(tx, tx, v, v, 2, 2, 1.0, 0.05, np.zeros(2, np.int64), 0, 2, np.empty(2))
+    z = np.zeros(2)
+    candidate_costs(z, z, z, z, 1, z, np.ones(2, np.bool_), 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0,
+                    *(np.empty(2) for _ in range(5)))
