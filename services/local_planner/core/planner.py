@@ -21,7 +21,7 @@ import numpy as np
 
 from services.local_planner.core import kernels, route_kernels
 from services.local_planner.core.blockage import Blockage, blockage_ahead, hold_corridor
-from services.local_planner.core.candidates import shaped_rates, steering_rate_bound
+from services.local_planner.core.candidates import candidate_rates, return_rate_bound, steering_rate_bound
 from services.local_planner.core.completion import CompletionResult, evaluate_completion, is_behind, progress_metric
 from services.local_planner.core.cost import Costs, evaluate_costs
 from services.local_planner.core.footprint import Footprint, vehicle_footprint
@@ -32,7 +32,9 @@ from services.local_planner.core.longitudinal import (
     curvature_speed_limits,
     effective_distance,
     severity_modulation,
+    pursuit_curvature,
     speed_profile,
+    steering_settle_limit,
 )
 from services.local_planner.core.lookahead import LookaheadGoal, lookahead_distance, lookahead_goal
 from services.local_planner.core.params import PlannerParams
@@ -51,6 +53,7 @@ REASON_INVALID_STATE = "invalid_state"
 REASON_EMERGENCY = "emergency_brake"
 REASON_NO_FEASIBLE = "no_feasible_trajectory"
 REASON_BLOCKED = "blocked"  # the route ahead is blocked within the corridor (core/blockage.py)
+REASON_OFF_ROUTE = "off_route"  # at rest where its segment ends, out of reach of its end point (Planner._stranded)
 REASON_COMPLETED = "completed"
 
 CORRIDOR_SLACK_M = 0.05  # how much a vehicle outside the corridor may drift further while it steers back
@@ -110,6 +113,7 @@ class Diagnostics:
     zone: str = ""
     v_target_mps: float = 0.0
     u_max_radps: float = 0.0
+    u_return_radps: float = 0.0  # the fan's return side (back toward straight), >= u_max_radps
     direction: int = 1
     n_steps: int = 0
     reference: Reference | None = None
@@ -194,6 +198,7 @@ class _Rollouts(NamedTuple):
     """Stage 5's candidates, for stage 6: (Nc, N+1) rollouts and (Nc,) vectors are workspace views."""
 
     u_max: float
+    u_return: float  # the bound of the fan's side that steers back toward straight
     rates: np.ndarray
     v_signed: np.ndarray  # shared speed profile, signed by the direction of travel
     n_steps: int
@@ -277,7 +282,7 @@ class Planner:
                                   self.params.context.corridor_half_width_m, self._blockage_horizon(s.v))
         L, goal = self._lookahead(pp, limits, tile, s, ptr, travel, blockage)
         t2 = clock()
-        d_eff, decision = self._braking(pp, ptr, speed, goal, inp.threat, blockage)
+        d_eff, decision = self._braking(pp, ptr, speed, s, direction, travel, goal, inp.threat, blockage)
         t3 = clock()
 
         progress = progress_metric(st.progress, pp.total_arc - float(pp.s[ptr]), pp.total_arc, ptr, pp.n)
@@ -305,6 +310,7 @@ class Planner:
         k = table.costs.chosen
         diagnostics = Diagnostics(
             stage_ns=(t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6), u_max_radps=ro.u_max,
+            u_return_radps=ro.u_return,
             n_steps=ro.n_steps, reference=ref, candidates=table, chosen=k,
             n_feasible=int(np.count_nonzero(table.costs.feasible)), completion=completion, **diag,
         )
@@ -316,7 +322,24 @@ class Planner:
             return self._stop(s, st, REASON_BLOCKED if blockage else REASON_NO_FEASIBLE, diag=diagnostics)
         if blockage is not None and d_eff <= 0.0 and abs(s.v) <= self.params.context.direction_stop_speed_mps:
             return self._stop(s, st, REASON_BLOCKED, diag=diagnostics)  # at rest before the blockage
+        if self._stranded(pp, st.pointer, s):
+            return self._stop(s, st, REASON_OFF_ROUTE, diag=diagnostics)
         return PlanOutput(traj, diagnostics), st
+
+    def _stranded(self, pp: PreparedPath, ptr: int, s: VehicleStateIn) -> bool:
+        """At rest where its segment ends along the route, but too far from the segment's end point for the
+        completion (final segment) or the direction switch (cusp) ever to accept it: d_eff stays <= 0, so
+        without a replan the vehicle would wait there for good (seen after a truck swung 4 m wide)."""
+        ctx = self.params.context
+        end = int(pp.seg_end[ptr])
+        final = end == pp.last
+        if abs(s.v) > ctx.direction_stop_speed_mps:
+            return False
+        if float(pp.s[end] - pp.s[ptr]) - (ctx.stop_margin_m if final else ctx.cusp_margin_m) > 0.0:
+            return False
+        gap = math.hypot(float(pp.path.x[end]) - s.x, float(pp.path.y[end]) - s.y)
+        # Final: at near_goal_zero_m the near-goal membership is 0, so no completion rule can fire at rest.
+        return gap >= (ctx.near_goal_zero_m if final else ctx.cusp_tolerance_m)
 
     # -- before the stages ------------------------------------------------------
     def _input_fault(self, inp: PlannerInputs) -> str:
@@ -399,10 +422,10 @@ class Planner:
         data = np.ascontiguousarray(tile.data)
         return kernels.tile_index(data, self.footprint(tile.resolution_m).levels, self._ws.sat(*data.shape))
 
-    def _braking(self, pp: PreparedPath, ptr: int, speed: float, goal: LookaheadGoal,
-                 threat: ThreatIn, blockage: Blockage | None) -> tuple[float, BrakingDecision]:
+    def _braking(self, pp: PreparedPath, ptr: int, speed: float, s: VehicleStateIn, direction: int, travel: float,
+                 goal: LookaheadGoal, threat: ThreatIn, blockage: Blockage | None) -> tuple[float, BrakingDecision]:
         """Stage 3: d_eff (to the path end or the cusp, a blockage of the route ahead, a danger obstacle),
-        three-zone braking, severity modulation."""
+        three-zone braking, the steering-settle limit, severity modulation."""
         ctx, veh = self.params.context, self.params.vehicle
         seg_end = int(pp.seg_end[ptr])
         final = seg_end == pp.last
@@ -410,9 +433,21 @@ class Planner:
         d_eff = effective_distance(d_arc, ctx.stop_margin_m if final else ctx.cusp_margin_m, ctx.reaction_time_s,
                                    speed, threat.danger, threat.forward_distance_m, ctx.danger_clearance_m,
                                    blockage.distance_m if blockage is not None else None, ctx.stop_margin_m)
-        v_path = severity_modulation(goal.v_target, threat.severity, ctx.v_min_mps, ctx.severity_gain)
+        u0, v_top = self._steer_rate_at_rest(direction)
+        delta_now = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
+        kappa = direction * pursuit_curvature(s.x, s.y, travel, goal.x, goal.y)  # as a steering curvature
+        v_settle = steering_settle_limit(delta_now, kappa, veh.wheelbase_m, veh.max_steer_rad, u0, u0, v_top,
+                                         veh.steer_lag_s, ctx.steer_settle_heading_rad)
+        v_goal = min(goal.v_target, max(v_settle, ctx.v_min_mps))
+        v_path = severity_modulation(v_goal, threat.severity, ctx.v_min_mps, ctx.severity_gain)
         return d_eff, braking_zone(d_eff, speed, veh.hard_decel_mps2, veh.comfort_decel_mps2, veh.max_accel_mps2,
                                    v_path, self.params.optimizer.dt_s)
+
+    def _steer_rate_at_rest(self, direction: int) -> tuple[float, float]:
+        """u_0 of IV-B in the direction of travel and the vehicle's top speed in it (the speed taper's v_max)."""
+        ctx, veh = self.params.context, self.params.vehicle
+        u0 = veh.max_steer_rate_radps * (1.0 if direction > 0 else ctx.reverse_steer_rate_factor)
+        return u0, veh.max_speed_mps if direction > 0 else max(veh.max_reverse_speed_mps, 1e-6)
 
     def _reference(self, pp: PreparedPath, s: VehicleStateIn, ptr: int, speed: float, decision: BrakingDecision,
                    L: float) -> tuple[np.ndarray, Reference]:
@@ -427,19 +462,21 @@ class Planner:
         """Stage 5: adaptive bound, cubic shaping, Ackermann rollouts with inline deviation."""
         ctx, opt, veh = self.params.context, self.params.optimizer, self.params.vehicle
         n_steps = v_along.shape[0] - 1
-        v_max_dir = veh.max_speed_mps if direction > 0 else max(veh.max_reverse_speed_mps, 1e-6)
-        u0 = veh.max_steer_rate_radps * (1.0 if direction > 0 else ctx.reverse_steer_rate_factor)
+        u0, v_max_dir = self._steer_rate_at_rest(direction)
         u_max = steering_rate_bound(speed, v_max_dir, u0, d_eff, opt.u_min_radps, opt.prox_taper_m)
-        rates = shaped_rates(u_max, opt.n_candidates, opt.shaping_eps)
+        delta0 = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
+        u_rest = steering_rate_bound(0.0, v_max_dir, u0, d_eff, opt.u_min_radps, opt.prox_taper_m)
+        u_return = return_rate_bound(u_max, u_rest, delta0, opt.dt_s)
+        rates = candidate_rates(u_max, u_return, delta0, opt.n_candidates, opt.shaping_eps)
         v_signed = np.ascontiguousarray(v_along * direction)
         n_c = rates.shape[0]
         (tx, ty, tpsi, tdelta), (sum_e, c_max, c_obs, i_max, status) = self._ws.views(n_c, n_steps + 1)
-        delta0 = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
         ref_x, ref_y = ref.compared()
         kernels.rollout_candidates(float(s.x), float(s.y), float(s.psi), float(delta0), rates, v_signed, n_steps,
                                    opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref_x, ref_y, tx, ty, tpsi, tdelta,
                                    sum_e)
-        return _Rollouts(u_max, rates, v_signed, n_steps, tx, ty, tpsi, tdelta, sum_e, c_max, c_obs, i_max, status)
+        return _Rollouts(u_max, u_return, rates, v_signed, n_steps, tx, ty, tpsi, tdelta, sum_e, c_max, c_obs, i_max,
+                         status)
 
     def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, index: kernels.TileIndex,
                 goal: LookaheadGoal, L: float, d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
