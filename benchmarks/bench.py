@@ -8,7 +8,7 @@ import sys
 BENCHES = {
     "planner": "benchmarks.planner_bench",  # the seven-stage cycle on the paper's XII-A case
     "pipeline": "benchmarks.pipeline_bench",  # cross-process latencies, recorder completeness
-    "threat": "benchmarks.threat_bench",  # tile build and assessment per cycle on a 200 x 200 tile
+    "threat": "benchmarks.threat_bench",  # tile + assessment per cycle (200 x 200 tile), over the planner's cycle
     "global": "benchmarks.global_bench",  # global planner strategies on their required cases (bay, dead end, ...)
 }
 
