@@ -300,7 +300,7 @@ class MissionRequest(msgspec.Struct, frozen=True):
     """Body of the mission manager's `command` query (the mission manager
     answers a start it cannot take with `ok=False` and the reason)."""
 
-    action: Literal["start", "pause", "resume", "abort", "status"]
+    action: Literal["load", "start", "pause", "resume", "abort", "status"]  # start without waypoints: the loaded one
     mission_id: str = ""
     waypoints: list[Pose2D] = []
     directions: list[int] = []

@@ -434,6 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         with console.status(f"launching {desc.name} ({len(dep.processes)} processes)"):
             dep.start()
         console.print(f"[bold]running[/bold] {dep.run} via {dep.router_endpoint}; logs in {dep.log_dir}; Ctrl-C stops")
+        console.print(f"operator: steerstack mission status --connect {dep.router_endpoint}")
         ended = dep.wait(timeout_s=args.timeout)
     except KeyboardInterrupt:
         pass

@@ -201,6 +201,25 @@ def test_bad_start_requests_are_rejected_in_idle(request_, reason_part):
     assert reason_part in actions[0].reason
 
 
+def test_load_keeps_a_mission_that_a_start_without_waypoints_starts():
+    fsm, actions = step(MissionFsm(), start_request(action="load", mission_id="op1"), 0.0)
+    assert fsm.state == IDLE and fsm.loaded.mission_id == "op1"
+    assert actions == [MissionReply(ok=True, state=IDLE, reason="loaded mission op1: 3 waypoints, open_area_following")]
+    fsm, actions = step(fsm, MissionRequest(action="start"), 1.0)
+    assert fsm.state == PLANNING and fsm.mission.mission_id == "op1"
+    assert of(RequestPlan, actions) == [RequestPlan("op1-r1", "op1", tuple(WAYPOINTS), (1, 1, -1), "waypoints")]
+
+
+def test_a_start_with_waypoints_wins_over_the_loaded_mission_and_a_bad_load_is_refused():
+    fsm, _ = step(MissionFsm(), start_request(action="load", mission_id="op1"), 0.0)
+    fsm, _ = step(fsm, start_request(mission_id="direct"), 1.0)
+    assert fsm.mission.mission_id == "direct"
+    after, actions = step(MissionFsm(), start_request(action="load", context="parking_lot"), 0.0)
+    assert after == MissionFsm() and not actions[0].ok and "unknown context 'parking_lot'" in actions[0].reason
+    after, actions = step(MissionFsm(), start_request(action="load", waypoints=[], directions=[]), 0.0)
+    assert not actions[0].ok and actions[0].reason.startswith("load needs at least one waypoint")
+
+
 def test_start_while_executing_is_rejected_and_changes_nothing():
     fsm = executing()
     after, actions = step(fsm, start_request(mission_id="m2"), 1.0)

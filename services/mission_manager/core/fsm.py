@@ -40,6 +40,8 @@ Choices the brief left open:
   `max_replans`, or when the global planner cannot route round it, the mission
   FAILS with a reason starting "blocked".
 - The replan count is per mission.
+- `load` keeps a mission (checked like a start) in any state; a start without
+  waypoints starts it (the operator's `steerstack mission load FILE`, then `start`).
 """
 
 from __future__ import annotations
@@ -120,6 +122,7 @@ class MissionFsm(msgspec.Struct, frozen=True):
     blockage: Region | None = None  # where the planner last reported the route blocked
     avoid: tuple[Region, ...] = ()  # blocked regions of this mission, for its replans
     recovering_from: str = ""  # the hold the pending replan answers ("" for the first plan)
+    loaded: Mission | None = None  # the operator's loaded mission, started by a start without waypoints
 
 
 def planner_command(fsm: MissionFsm) -> CommandPlanner:
@@ -183,19 +186,23 @@ def _on_request(
     match req.action:
         case "status":
             return fsm, (True, fsm.reason)
+        case "load":
+            problem = _check_start(req, params)
+            if problem:
+                return fsm, (False, problem.replace("start needs", "load needs"))
+            mission = _mission(req, req.mission_id or f"mission-{fsm.missions_started + 1}")
+            return msgspec.structs.replace(fsm, loaded=mission), (
+                True, f"loaded mission {mission.mission_id}: {len(mission.waypoints)} waypoints, {mission.context}")
         case "start":
             if fsm.state in _IN_PROGRESS:
                 return fsm, (False, f"mission {mission_id} is {fsm.state}; abort it first")
-            problem = _check_start(req, params)
-            if problem:
-                return fsm, (False, problem)
-            mission = Mission(
-                mission_id=req.mission_id or f"mission-{fsm.missions_started + 1}",
-                context=req.context,
-                strategy=req.strategy,
-                waypoints=tuple(req.waypoints),
-                directions=tuple(req.directions),
-            )
+            if not req.waypoints and fsm.loaded is not None:  # start the loaded mission
+                mission = fsm.loaded
+            else:
+                problem = _check_start(req, params)
+                if problem:
+                    return fsm, (False, problem)
+                mission = _mission(req, req.mission_id or f"mission-{fsm.missions_started + 1}")
             new = msgspec.structs.replace(
                 fsm,
                 state=PLANNING,
@@ -234,9 +241,14 @@ def _on_request(
     raise AssertionError(req.action)  # MissionRequest.action is a Literal; msgspec rejects others
 
 
+def _mission(req: MissionRequest, mission_id: str) -> Mission:
+    return Mission(mission_id=mission_id, context=req.context, strategy=req.strategy,
+                   waypoints=tuple(req.waypoints), directions=tuple(req.directions))
+
+
 def _check_start(req: MissionRequest, params: MissionParams) -> str:
     if not req.waypoints:
-        return "start needs at least one waypoint"
+        return "start needs at least one waypoint (or a mission loaded first)"
     if req.directions and len(req.directions) != len(req.waypoints):
         return f"directions has {len(req.directions)} entries, waypoints {len(req.waypoints)}"
     if any(d not in (1, -1) for d in req.directions):
