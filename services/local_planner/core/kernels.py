@@ -114,13 +114,11 @@ def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _interval_max(row_max, rows, levels, r, c0, c1):  # pragma: no cover - compiled
-    """max(tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits,
-    more only when the table has fewer levels than the interval needs (a bare tile is one level)."""
-    n = c1 - c0 + 1
-    k = 0
-    while k + 1 < levels and (2 << k) <= n:
-        k += 1
+def _interval_max(row_max, rows, level_of, r, c0, c1):  # pragma: no cover - compiled
+    """max(tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits
+    (level_of[n]: the highest level whose blocks are at most n cells), more only when the table has fewer levels
+    than the interval needs (a bare tile is one level)."""
+    k = level_of[c1 - c0 + 1]
     w = 1 << k
     base = k * rows + r
     m = 0.0
@@ -175,7 +173,7 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _body_cost(row_max, rows, cols, levels, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
+def _body_cost(row_max, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell the convex quadrilateral (pixel coordinates, corners in order) covers;
     cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
     u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines)."""
@@ -210,7 +208,7 @@ def _body_cost(row_max, rows, cols, levels, u0, v0, u1, v1, u2, v2, u3, v3):  # 
             c0 = max(c0, 0)
             c1 = min(c1, cols - 1)
         if c0 <= c1:
-            v = _interval_max(row_max, rows, levels, r, c0, c1)
+            v = _interval_max(row_max, rows, level_of, r, c0, c1)
             if v > c_k:
                 c_k = v
     return c_k
@@ -273,6 +271,10 @@ def sweep_candidates(  # pragma: no cover - compiled
     rows = sat.shape[0] - 1
     cols = row_max.shape[1]
     levels = row_max.shape[0] // rows
+    level_of = np.zeros(cols + 1, np.int64)  # the table level an interval of n cells is read at
+    for n in range(2, cols + 1):
+        k = level_of[n - 1]
+        level_of[n] = k + 1 if k + 1 < levels and (2 << k) <= n else k
     half_w = cols * res / 2.0  # B
     half_h = rows * res / 2.0  # S
     x_lo, x_hi, y_lo, y_hi = fp_x.min(), fp_x.max(), fp_y.min(), fp_y.max()
@@ -308,7 +310,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(row_max, rows, cols, levels, u0, v0, u1, v1, u2, v2, u3, v3)
+                c_k = _body_cost(row_max, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
