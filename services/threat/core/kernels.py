@@ -27,7 +27,7 @@ import numpy as np
 OFF_RASTER = 1.0  # tile cells beyond the static raster: occupied (tile.py)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, error_model="numpy")  # numpy: no ZeroDivisionError branch in the SIMD loop
 def stamp_disk_into(tile, cx, cy, res, inflation, ox, oy, radius):  # pragma: no cover - compiled
     """tile = max(tile, cost of a disk at (ox, oy)) within the disk's bounding box (reach = radius + inflation)."""
     rows, cols = tile.shape
@@ -41,35 +41,42 @@ def stamp_disk_into(tile, cx, cy, res, inflation, ox, oy, radius):  # pragma: no
     c1 = min(np.floor(((ox + reach) - cx + half_b) / res) + 1.0, float(cols))
     if r0 >= r1 or c0 >= c1:
         return  # entirely off the tile
-    # Squared-distance bounds with a 1e-9 relative margin, far wider than the rounding of d2 and of libm's
-    # hypot (< 1 ulp): beyond `far2` the cost is exactly 0.0, within `near2` exactly 1.0. In the ring
-    # between, sqrt(d2) is within 1e-15 relative of hypot; its cost decides the float32 value when every
-    # cost within `tol` of it rounds to the same float32 (clipping and rounding are monotone), else the
-    # formula runs with hypot. Either way the cell is what the formula gives, bit for bit.
-    far2 = reach * reach * (1.0 + 1e-9)
-    near2 = radius * radius * (1.0 - 1e-9)
-    tol = 1e-12 * (1.0 + 2.0 * reach / inflation) if inflation > 0.0 else 0.0
+    west = cx - cols * res / 2  # west + (c + 0.5) res is tile.cell_centre's x
+    far2 = reach * reach * (1.0 + 1e-9)  # a row entirely beyond this costs exactly 0.0 (1e-9: far above rounding)
+    if inflation <= 0.0:  # a bare disk: 1.0 where d <= 0
+        for r in range(int(r0), int(r1)):
+            dy = (cy + rows * res / 2 - (r + 0.5) * res) - oy
+            for c in range(int(c0), int(c1)):
+                if math.hypot(west + (c + 0.5) * res - ox, dy) - radius <= 0.0:
+                    tile[r, c] = 1.0
+        return
+    # Within reach, sqrt(dx^2 + dy^2) is within 1e-15 relative of hypot, so the formula's cost lies within
+    # `tol` (1000 times that) of the sqrt one. Where every cost within `tol` rounds to the same float32
+    # (clipping and rounding are monotone) that float32 is the formula's; a row with a cell where they do not
+    # is done again with hypot. Branch-free on a row slice (no negative indices), the loop runs in SIMD lanes.
+    tol = 1e-12 * (1.0 + 2.0 * reach / inflation)
+    first = int(c0)
     for r in range(int(r0), int(r1)):
         dy = (cy + rows * res / 2 - (r + 0.5) * res) - oy  # tile.cell_centre
-        for c in range(int(c0), int(c1)):
-            if tile[r, c] >= 1.0:
-                continue  # nothing is above 1.0
-            dx = (cx - cols * res / 2 + (c + 0.5) * res) - ox
-            d2 = dx * dx + dy * dy
-            if d2 > far2:
-                continue
-            if d2 < near2:
-                tile[r, c] = 1.0
-                continue
-            if inflation > 0.0:
-                fast = 1.0 - (math.sqrt(d2) - radius) / inflation
-                v = np.float32(min(max(fast - tol, 0.0), 1.0))
-                if v != np.float32(min(max(fast + tol, 0.0), 1.0)):
-                    v = np.float32(min(max(1.0 - (math.hypot(dx, dy) - radius) / inflation, 0.0), 1.0))
-            else:
-                v = np.float32(1.0 if math.hypot(dx, dy) - radius <= 0.0 else 0.0)
-            if v > tile[r, c]:
-                tile[r, c] = v
+        dy2 = dy * dy
+        if dy2 > far2:
+            continue
+        row = tile[r, first:int(c1)]
+        unsure = 0
+        for k in range(row.shape[0]):
+            dx = west + ((first + k) + 0.5) * res - ox
+            fast = 1.0 - (math.sqrt(dx * dx + dy2) - radius) / inflation
+            lo = np.float32(min(max(fast - tol, 0.0), 1.0))
+            hi = np.float32(min(max(fast + tol, 0.0), 1.0))
+            unsure += np.int64(lo != hi)
+            t = row[k]
+            row[k] = lo if lo > t else t
+        if unsure:  # lo <= the formula's value, so maxing that in as well leaves the formula's
+            for k in range(row.shape[0]):
+                d = math.hypot(west + ((first + k) + 0.5) * res - ox, dy) - radius
+                v = np.float32(min(max(1.0 - d / inflation, 0.0), 1.0))
+                if v > row[k]:
+                    row[k] = v
 
 
 @nb.njit(cache=True, nogil=True)
