@@ -114,7 +114,10 @@ def build_tile_into(  # pragma: no cover - compiled
         src = int(f)
         if run:
             out[r, :first] = OFF_RASTER
-            out[r, first:last + 1] = field[src, raster_col[first]:raster_col[last] + 1]
+            dst = out[r, first:last + 1]
+            from_row = field[src, raster_col[first]:raster_col[last] + 1]
+            for k in range(dst.shape[0]):  # a plain loop over slices copies in SIMD lanes
+                dst[k] = from_row[k]
             out[r, last + 1:] = OFF_RASTER
         else:
             for c in range(cols):
