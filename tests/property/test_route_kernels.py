@@ -112,7 +112,8 @@ def test_reference_is_np_interp_on_the_trapezoidal_arc(route, lookahead_m, t_pre
     else:
         s0 = float(pp.s[ptr])
     q = s0 + np.array(s)
-    for got, values in ((ref.x, pp.path.x), (ref.y, pp.path.y), (ref.psi, pp.psi_unwrapped), (ref.kappa, pp.path.kappa)):
+    pairs = ((ref.x, pp.path.x), (ref.y, pp.path.y), (ref.psi, pp.psi_unwrapped), (ref.kappa, pp.path.kappa))
+    for got, values in pairs:
         assert got.tobytes() == np.interp(q, seg, values[a:b]).tobytes()
     assert all(close(d, math.atan(0.9 * k)) for d, k in zip(ref.delta.tolist(), ref.kappa.tolist()))
 
@@ -260,7 +261,7 @@ def test_corridor_matches_the_oracle(fan):
     got = status.copy()
     bound = hold_corridor(tx, ty, ref_x, ref_y, n_check, corridor_m, 0.05, got)
     rx, ry = ref_x.tolist(), ref_y.tolist()
-    exc = [oracle.excursion(tx[i].tolist(), ty[i].tolist(), rx, ry, n_check, CORRIDOR_STRIDE) for i in range(tx.shape[0])]
+    exc = [oracle.excursion(xs, ys, rx, ry, n_check, CORRIDOR_STRIDE) for xs, ys in zip(tx.tolist(), ty.tolist())]
     clear = [e for e, s in zip(exc, status) if s == oracle.FEASIBLE]
     start = oracle.route_distance(float(tx[0, 0]), float(ty[0, 0]), rx, ry, n_check)
     want = oracle.corridor_bound(start, clear, corridor_m, 0.05)

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core import kernels, route_kernels
@@ -39,8 +39,7 @@ CORRIDOR_STRIDE = 2  # rollout steps between corridor checks (0.2 s at 10 Hz)
 _ON_ROUTE = np.zeros(1)  # the offset of the centre-line check
 
 
-@dataclass(frozen=True)
-class Blockage:
+class Blockage(msgspec.Struct, frozen=True):
     """The first route point ahead with no free lateral offset within the corridor."""
 
     distance_m: float  # along the path from the vehicle's projection

@@ -11,7 +11,8 @@ wide in a U-turn can have both points behind it without having arrived.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+
+import msgspec
 
 
 def left_shoulder(x: float, full_at: float, zero_at: float) -> float:
@@ -43,8 +44,7 @@ def is_behind(px: float, py: float, x: float, y: float, travel_heading: float) -
     return (px - x) * math.cos(travel_heading) + (py - y) * math.sin(travel_heading) < 0.0
 
 
-@dataclass(frozen=True)
-class CompletionResult:
+class CompletionResult(msgspec.Struct, frozen=True):
     score: float
     rule_stopped_near: float  # R1 = min(nearGoal, stopped)
     rule_passed_goal: float  # R2 = passedGoal

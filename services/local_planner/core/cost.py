@@ -22,8 +22,8 @@ Nav2's critics report theirs).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core import route_kernels
@@ -37,8 +37,7 @@ def sigmoid_scale(d_eff: float, d_threshold: float) -> float:
     return 1.0 / (1.0 + math.exp(z))
 
 
-@dataclass(frozen=True)
-class Costs:
+class Costs(msgspec.Struct, frozen=True):
     goal: np.ndarray
     heading: np.ndarray
     path: np.ndarray

@@ -12,8 +12,8 @@ the direction's sign.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core import route_kernels
@@ -101,8 +101,7 @@ def effective_distance(
     return d_eff
 
 
-@dataclass(frozen=True)
-class BrakingDecision:
+class BrakingDecision(msgspec.Struct, frozen=True):
     zone: str
     accel_mps2: float  # signed acceleration along the direction of travel
     v_goal: float  # speed the profile moves toward [m/s]

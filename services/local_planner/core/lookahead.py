@@ -11,8 +11,8 @@ goal. The target speed is the minimum speed limit met during the walk.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core.path import PreparedPath
@@ -23,8 +23,7 @@ def lookahead_distance(v: float, t_predict_s: float, factor: float, l_min: float
     return min(max(abs(v) * t_predict_s * factor, l_min), l_max)
 
 
-@dataclass(frozen=True)
-class LookaheadGoal:
+class LookaheadGoal(msgspec.Struct, frozen=True):
     x: float
     y: float
     psi: float  # body heading of the underlying waypoint [rad]

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Callable, NamedTuple
 
 import msgspec
@@ -75,8 +74,7 @@ class PlannerState(msgspec.Struct, frozen=True):
     cycles: int = 0
 
 
-@dataclass(frozen=True)
-class TrajectoryOut:
+class TrajectoryOut(msgspec.Struct, frozen=True):
     """Points k = 1..N (point 0 is one step ahead of the state); t relative to the cycle [s]."""
 
     x: np.ndarray
@@ -89,8 +87,7 @@ class TrajectoryOut:
     reason: str = ""
 
 
-@dataclass(frozen=True)
-class CandidateTable:
+class CandidateTable(msgspec.Struct, frozen=True):
     rates: np.ndarray
     status: np.ndarray  # kernels.STATUS_*
     sum_e: np.ndarray
@@ -102,8 +99,7 @@ class CandidateTable:
     y: np.ndarray | None = None
 
 
-@dataclass(frozen=True)
-class Diagnostics:
+class Diagnostics(msgspec.Struct, frozen=True):
     stage_ns: tuple[int, ...] = (0,) * 7
     pointer: int = 0
     lateral_deviation_m: float = 0.0
@@ -125,10 +121,9 @@ class Diagnostics:
     blockage: Blockage | None = None
 
 
-@dataclass(frozen=True)
-class PlanOutput:
+class PlanOutput(msgspec.Struct, frozen=True):
     trajectory: TrajectoryOut
-    diagnostics: Diagnostics = field(default_factory=Diagnostics)
+    diagnostics: Diagnostics = msgspec.field(default_factory=Diagnostics)
 
 
 def hold_trajectory(state: VehicleStateIn | None, n_points: int, dt: float, source: str, reason: str,

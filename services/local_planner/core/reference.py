@@ -17,16 +17,15 @@ point past the horizon, for display.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from services.local_planner.core import route_kernels
 from services.local_planner.core.path import PreparedPath
 
 
-@dataclass(frozen=True)
-class Reference:
+class Reference(msgspec.Struct, frozen=True):
     x: np.ndarray  # (n_steps+1,)
     y: np.ndarray
     psi: np.ndarray
