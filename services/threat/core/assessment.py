@@ -39,9 +39,8 @@ from services.threat.core.params import ThreatParams
 STATIC_ID = "static_map"
 
 
-@dataclass(frozen=True)
-class Finding:
-    """One obstacle in the corridor."""
+class Finding(msgspec.Struct, frozen=True):
+    """One obstacle in the corridor (a Struct: several are built every cycle)."""
 
     obstacle_id: str
     gap_m: float
