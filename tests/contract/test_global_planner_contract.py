@@ -99,6 +99,9 @@ def test_revisions_count_per_route_and_path_is_republished(system):
                      strategy="lattice"), "unknown strategy 'lattice'"),
         (PlanRequest(vehicle="someone_else", route_id="bad", start=Pose2D(x=0.0, y=0.0),
                      waypoints=[Pose2D(x=1.0, y=1.0)]), "someone_else"),
+        (PlanRequest(vehicle=V, route_id="bad", start=Pose2D(x=0.0, y=0.0, psi=0.0), strategy="coverage",
+                     waypoints=[Pose2D(x=0.0, y=0.0), Pose2D(x=30.0, y=0.0), Pose2D(x=30.0, y=15.0)],
+                     implement_width_m=3.0), "does not close"),
     ],
 )
 def test_bad_request_gets_ok_false_with_a_reason(system, req, words):

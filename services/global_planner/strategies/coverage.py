@@ -51,13 +51,13 @@ def setup(world, vehicle, params):
 def field_polygon(inp: StrategyInput) -> np.ndarray:
     """The field's vertices (n, 2), counter-clockwise, checked: closed, simple, convex."""
     pts = [(w.x, w.y) for w in inp.waypoints]
-    if len(pts) < 4:
-        raise PlanError(f"the field polygon needs at least 3 corners and the first repeated to close it, "
-                        f"got {len(pts)} points")
     gap = math.dist(pts[0], pts[-1])
     if gap > _CLOSE_M:
         raise PlanError(f"the field polygon does not close: the last point ({pts[-1][0]:.2f}, {pts[-1][1]:.2f}) is "
                         f"{gap:.2f} m from the first ({pts[0][0]:.2f}, {pts[0][1]:.2f}); repeat the first point last")
+    if len(pts) < 4:
+        raise PlanError(f"the field polygon needs at least 3 corners and the first repeated to close it, "
+                        f"got {len(pts)} points")
     ring = np.array(pts[:-1], dtype=float)
     keep = np.hypot(*(ring - np.roll(ring, -1, axis=0)).T) > _CLOSE_M
     ring = ring[keep]
