@@ -236,6 +236,7 @@ def rollout_candidates(  # pragma: no cover - compiled
         out_psi[i, 0] = psi
         out_delta[i, 0] = d
         sum_e = math.hypot(x - ref_x[0], y - ref_y[0])
+        d_tan, tan_d = math.nan, 0.0
         for k in range(n_steps):
             # delta, omega from the new delta, psi, x/y with the new psi.
             d = d + rate * dt
@@ -243,7 +244,9 @@ def rollout_candidates(  # pragma: no cover - compiled
                 d = delta_max
             elif d < -delta_max:
                 d = -delta_max
-            omega = v[k] / wheelbase * math.tan(d)
+            if d != d_tan:  # at the steering limit (or a zero rate) delta repeats: so does its tangent
+                d_tan, tan_d = d, math.tan(d)
+            omega = v[k] / wheelbase * tan_d
             psi = psi + omega * dt
             x = x + v[k] * math.cos(psi) * dt
             y = y + v[k] * math.sin(psi) * dt
@@ -277,6 +280,7 @@ def sweep_candidates(  # pragma: no cover - compiled
         level_of[n] = k + 1 if k + 1 < levels and (2 << k) <= n else k
     half_w = cols * res / 2.0  # B
     half_h = rows * res / 2.0  # S
+    inv_res = 1.0 / res
     x_lo, x_hi, y_lo, y_hi = fp_x.min(), fp_x.max(), fp_y.min(), fp_y.max()
     for i in range(traj_x.shape[0]):
         c_max = -1.0
@@ -292,10 +296,11 @@ def sweep_candidates(  # pragma: no cover - compiled
             if use_shortcut:
                 wx = x + cpsi * fp_cx - spsi * fp_cy
                 wy = y + spsi * fp_cx + cpsi * fp_cy
-                c0 = int(math.floor((wx - fp_r - tile_cx + half_w) / res)) - 1
-                c1 = int(math.floor((wx + fp_r - tile_cx + half_w) / res)) + 1
-                r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) / res)) - 1
-                r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) / res)) + 1
+                # A product for a quotient: the window's cell of margin covers the rounding.
+                c0 = int(math.floor((wx - fp_r - tile_cx + half_w) * inv_res)) - 1
+                c1 = int(math.floor((wx + fp_r - tile_cx + half_w) * inv_res)) + 1
+                r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) * inv_res)) - 1
+                r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) * inv_res)) + 1
                 if c0 >= 0 and r0 >= 0 and c1 < cols and r1 < rows:
                     busy = sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0]
                     if busy == 0:
