@@ -24,8 +24,6 @@ against the static raster; their gap is conservative by up to half a cell.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import msgspec
 import numpy as np
 
@@ -103,8 +101,7 @@ class EmergencyLatch(msgspec.Struct, frozen=True):
         return EmergencyLatch(active=True, clear_since_ns=since)
 
 
-@dataclass(frozen=True)
-class Assessment:
+class Assessment(msgspec.Struct, frozen=True):
     severity: float
     danger: bool
     forward_distance_m: float | None  # nearest corridor obstacle, None when clear
@@ -119,14 +116,14 @@ def evaluate(findings: list[Finding], speed_mps: float, vehicle: VehicleProfile,
     nearest = min(findings, key=lambda f: (f.gap_m, f.obstacle_id), default=None)
     s = max((severity(f.gap_m, f.closing_mps, params) for f in findings), default=0.0)
     limit = emergency_distance(speed_mps, vehicle, params)
-    triggers = sorted(
+    trigger = min(
         (f for f in findings if f.gap_m <= limit and (params.static_emergency or not f.static)),
-        key=lambda f: (f.gap_m, f.obstacle_id),
+        key=lambda f: (f.gap_m, f.obstacle_id), default=None,
     )
-    raw = bool(triggers)
+    raw = trigger is not None
     latch = latch.update(raw, now_ns, params.release_clear_s)
-    if triggers:
-        reason = f"obstacle {triggers[0].obstacle_id} at {triggers[0].gap_m:.2f} m <= {limit:.2f} m"
+    if trigger is not None:
+        reason = f"obstacle {trigger.obstacle_id} at {trigger.gap_m:.2f} m <= {limit:.2f} m"
     elif latch.active:
         reason = "holding: corridor clear for less than release time"
     else:
