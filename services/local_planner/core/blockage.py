@@ -122,7 +122,7 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
     The route itself first, every pose in one sweep: on a clear route that is all (the usual cycle). Then
     every offset of the poses blocked on it, a few poses at a time in order along the route."""
     cx, cy = float(tile.center_x), float(tile.center_y)
-    tx, ty, tpsi = (np.empty((s_q.shape[0], 2)) for _ in range(3))
+    tx, ty, tpsi = np.empty((3, s_q.shape[0], 2))  # one allocation: each a C-contiguous (n, 2) track array
     n = route_kernels.route_tracks(s_q, *route, _ON_ROUTE, shown[0], shown[1], cx, cy, tx, ty, tpsi)
     if n == 0:
         return -1, math.nan, math.nan
@@ -130,7 +130,7 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
     n_off = offsets.shape[0]
     for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
         poses = blocked[lo : lo + POSES_PER_ROUND]
-        sx, sy, spsi = (np.empty((poses.shape[0] * n_off, 2)) for _ in range(3))
+        sx, sy, spsi = np.empty((3, poses.shape[0] * n_off, 2))
         route_kernels.route_tracks(s_q[poses], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, spsi)
         free = _free(sx, sy, spsi, tile, index, fp).reshape(poses.shape[0], n_off).any(axis=1)
         if not free.all():
@@ -144,8 +144,8 @@ def _free(tx: np.ndarray, ty: np.ndarray, tpsi: np.ndarray, tile: TileIn, index:
     """Per one-step track (`route_kernels.route_tracks`): the footprint on its pose touches no cell >= 1.0, by
     the stage 6 sweep itself."""
     n = tx.shape[0]
-    c_max, c_obs = np.empty(n), np.empty(n)
-    i_max, status = np.empty(n, np.int64), np.empty(n, np.int64)
+    c_max, c_obs = np.empty((2, n))
+    i_max, status = np.empty((2, n), np.int64)
     kernels.sweep_candidates(tx, ty, tpsi, 1, index.row_max, index.sat, float(tile.center_x),
                              float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
                              True, 1.0, c_max, i_max, c_obs, status)
