@@ -6,7 +6,7 @@ import importlib
 import sys
 
 BENCHES = {
-    "planner": "benchmarks.planner_bench",  # the seven-stage cycle on the paper's XII-A case
+    "planner": "benchmarks.planner_bench",  # the seven-stage cycle: paper, parking and dense cases, a reference
     "pipeline": "benchmarks.pipeline_bench",  # cross-process latencies, recorder completeness
     "threat": "benchmarks.threat_bench",  # tile + assessment per cycle (200 x 200 tile), over the planner's cycle
     "global": "benchmarks.global_bench",  # global planner strategies on their required cases (bay, dead end, ...)

@@ -27,8 +27,10 @@ steps, each pose swept with a 35-sample footprint over a 200 x 200 float32
 tile free enough for every candidate to run its full length (87,500
 lookups). It is a measuring stick, not product code. The ratios printed are
 cycle p50 / reference p50 and cycle p99 / reference p50; the targets they are
-read against are in benchmarks/README.md. Figures depend on the machine and
-its load; the tests assert none of them.
+read against are in benchmarks/README.md. The cycles this thread was
+preempted in are also left out in a second line (on a shared machine the
+tail is the scheduler's). Figures depend on the machine and its load; the
+tests assert none of them.
 """
 
 from __future__ import annotations
@@ -259,6 +261,11 @@ class Reference:
 # -- running ------------------------------------------------------------------------------------------------
 
 
+def preemptions() -> int:
+    """This thread's involuntary context switches so far: a cycle that saw one was preempted."""
+    return resource.getrusage(resource.RUSAGE_THREAD).ru_nivcsw
+
+
 def percentiles(samples_ns: np.ndarray) -> dict:
     ms = samples_ns / 1e6
     return {"p50_ms": float(np.percentile(ms, 50)), "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max())}
@@ -276,10 +283,13 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
     stage = np.empty((cycles, 7), np.int64)
     total = np.empty(cycles, np.int64)
     ref = np.empty(cycles, np.int64)
+    preempted = np.zeros(cycles, bool)
     for i in range(cycles):
+        switches = preemptions()
         t0 = time.perf_counter_ns()
         out, _ = planner.step(state, inputs)
         t1 = time.perf_counter_ns()
+        preempted[i] = preemptions() != switches
         total[i] = t1 - t0
         stage[i] = out.diagnostics.stage_ns
         if reference is not None:
@@ -291,7 +301,6 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
         "case": case.name,
         "candidates": case.params.optimizer.n_candidates,
         "cycles": cycles,
-        "threads": nb.get_num_threads(),
         "sdf_shortcut": case.params.optimizer.sdf_shortcut,
         "steps": d.n_steps,
         "footprint": f"{v.length_m:.2f} m x {v.width_m:.2f} m body on {res:g} m cells",
@@ -300,6 +309,9 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
         "chosen": d.chosen,
         "reason": out.trajectory.reason,
         **percentiles(total),
+        # On a shared machine p99 is the scheduler's as much as the code's: the cycles without a preemption apart.
+        "preempted_cycles": int(preempted.sum()),
+        "cycle_unpreempted": percentiles(total[~preempted]) if not preempted.all() else None,
         "stages": {name: percentiles(stage[:, j]) for j, name in enumerate(STAGES)},
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
@@ -309,12 +321,14 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
                                "all_full_length": bool(np.all(reference.steps == REFERENCE_STEPS))}
         result["ratios"] = {"cycle_p50_per_reference_p50": result["p50_ms"] / r["p50_ms"],
                             "cycle_p99_per_reference_p50": result["p99_ms"] / r["p50_ms"]}
+        if result["cycle_unpreempted"] is not None:
+            result["ratios"]["unpreempted_p99_per_reference_p50"] = result["cycle_unpreempted"]["p99_ms"] / r["p50_ms"]
     return result
 
 
 def print_table(r: dict) -> None:
     print(f"planner cycle, {r['case']} case: {r['candidates']} candidates x {r['steps']} steps, {r['footprint']}, "
-          f"{r['tile_cells'][0]} x {r['tile_cells'][1]} tile, {r['cycles']} cycles, {r['threads']} thread(s), "
+          f"{r['tile_cells'][0]} x {r['tile_cells'][1]} tile, {r['cycles']} cycles, "
           f"shortcut={'on' if r['sdf_shortcut'] else 'off'}")
     print(f"  feasible {r['feasible']}/{r['candidates']}, chosen {r['chosen']}"
           + (f", stop: {r['reason']}" if r["reason"] else ""))
@@ -322,13 +336,19 @@ def print_table(r: dict) -> None:
     for name, p in r["stages"].items():
         print(f"  {name:<14}{p['p50_ms']:>10.4f}{p['p99_ms']:>10.4f}{p['max_ms']:>10.4f}")
     print(f"  {'cycle':<14}{r['p50_ms']:>10.4f}{r['p99_ms']:>10.4f}{r['max_ms']:>10.4f}")
+    u = r["cycle_unpreempted"]
+    if u is not None:
+        print(f"  {'unpreempted':<14}{u['p50_ms']:>10.4f}{u['p99_ms']:>10.4f}{u['max_ms']:>10.4f}"
+              f"   ({r['cycles'] - r['preempted_cycles']} of {r['cycles']} cycles)")
     if "reference" in r:
         ref = r["reference"]
         print(f"  {'reference':<14}{ref['p50_ms']:>10.4f}{ref['p99_ms']:>10.4f}{ref['max_ms']:>10.4f}"
               f"   ({ref['lookups']} lookups{'' if ref['all_full_length'] else ', NOT all full length'})")
         q = r["ratios"]
         print(f"  cycle p50 / reference p50 = {q['cycle_p50_per_reference_p50']:.3f}, "
-              f"cycle p99 / reference p50 = {q['cycle_p99_per_reference_p50']:.3f}")
+              f"cycle p99 / reference p50 = {q['cycle_p99_per_reference_p50']:.3f}"
+              + (f" (unpreempted {q['unpreempted_p99_per_reference_p50']:.3f})"
+                 if "unpreempted_p99_per_reference_p50" in q else ""))
     print(f"  peak RSS {r['peak_rss_mib']:.1f} MiB")
 
 
@@ -338,7 +358,6 @@ def main(argv: list[str] | None = None) -> int:
                     help="paper (default), parking, dense or all; repeat for several")
     ap.add_argument("--candidates", type=int, default=25)
     ap.add_argument("--cycles", type=int, default=2000)
-    ap.add_argument("--threads", type=int, default=0, help="numba threads (default: numba's, the core count)")
     ap.add_argument("--reference", action="store_true", help="also time the compiled stages 5-6 reference")
     ap.add_argument("--compare-sweep", action="store_true", help="also run with the sweep shortcut off, side by side")
     ap.add_argument("--json", action="store_true")
@@ -347,10 +366,6 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--candidates {args.candidates} must be in [1, 4096]")
     if not 1 <= args.cycles <= 1_000_000:
         ap.error(f"--cycles {args.cycles} must be in [1, 1000000]")
-    if args.threads and not 1 <= args.threads <= nb.config.NUMBA_NUM_THREADS:
-        ap.error(f"--threads {args.threads} must be in [1, {nb.config.NUMBA_NUM_THREADS}]")
-    if args.threads:
-        nb.set_num_threads(args.threads)
     names = args.case or ["paper"]
     names = list(CASES) if "all" in names else list(dict.fromkeys(names))
     reference = Reference() if args.reference else None
