@@ -126,9 +126,9 @@ def time_threat(scenario_name: str, n_obstacles: int, cycles: int) -> dict:
 
 def time_planner(cycles: int) -> dict:
     """The local planner's full cycle on the paper's case, timed as `steerstack bench planner` does."""
-    case = paper_case()  # a Case (name, params, inputs); planner_bench before its cases returned the pair
-    params, inputs = (case.params, case.inputs) if hasattr(case, "inputs") else case
-    planner = Planner(params)
+    case = paper_case()
+    inputs = case.inputs
+    planner = Planner(case.params)
     _, state = planner.step(PlannerState(), inputs)  # steady state: pointer found, caches warm
     for _ in range(WARMUP_CYCLES):
         planner.step(state, inputs)
