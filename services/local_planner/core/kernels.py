@@ -38,7 +38,9 @@ STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route cor
 class TileIndex(NamedTuple):
     """A tile as the sweep reads it, built once per tile (`tile_index`)."""
 
-    row_max: np.ndarray  # (levels * rows, cols) float32: level k holds max(tile[r, c : c + 2**k]); level 0 = the tile
+    # (levels * rows, cols) float32: level k holds max(tile[r, c : c + 2**k]), level 0 the tile itself, in the
+    # rows with a non-free cell (the sweep reads no other row: the integral says it is all 0.0).
+    row_max: np.ndarray
     sat: np.ndarray  # (rows + 1, cols + 1) int32: non-free cells (value != 0, NaN included) in tile[:r, :c]
 
 
@@ -75,8 +77,8 @@ def free_cell_integral(tile, out):  # pragma: no cover - compiled
 @nb.njit(cache=True, nogil=True)
 def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
     """The sweep's index of `tile` (see TileIndex): the free-cell integral into `sat`, the row-max table into
-    `row_max`, whose height sets the levels. Levels k >= 1 read NaN as 1.0; level-k entries past
-    cols - 2**k are never read and left as they were. One pass, a row at a time (it stays in L1)."""
+    `row_max`, whose height sets the levels. Levels k >= 1 read NaN as 1.0. Never read, so left as they were:
+    level-k entries past cols - 2**k, and the rows with no non-free cell. One pass, a row at a time."""
     rows, cols = tile.shape
     levels = row_max.shape[0] // rows
     for c in range(cols + 1):
@@ -89,6 +91,8 @@ def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
             if not (src[c] == 0.0):
                 acc += 1
             sat[r + 1, c + 1] = sat[r, c + 1] + acc
+        if acc == 0:
+            continue
         dst = row_max[r]
         for c in range(cols):
             dst[c] = src[c]
@@ -173,7 +177,7 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _body_cost(row_max, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
+def _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell the convex quadrilateral (pixel coordinates, corners in order) covers;
     cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
     u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines)."""
@@ -207,7 +211,7 @@ def _body_cost(row_max, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3):  
             c_k = max(c_k, 1.0)
             c0 = max(c0, 0)
             c1 = min(c1, cols - 1)
-        if c0 <= c1:
+        if c0 <= c1 and sat[r + 1, cols] != sat[r, cols]:  # a row with no non-free cell reads 0.0
             v = _interval_max(row_max, rows, level_of, r, c0, c1)
             if v > c_k:
                 c_k = v
@@ -315,7 +319,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(row_max, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                c_k = _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
