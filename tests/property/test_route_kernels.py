@@ -16,7 +16,7 @@ import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from services.local_planner.core import kernels, route_kernels
+from services.local_planner.core import Planner, PlannerState, kernels, route_kernels
 from services.local_planner.core.blockage import (
     COARSE_MAX_M,
     CORRIDOR_STRIDE,
@@ -30,6 +30,7 @@ from services.local_planner.core.inputs import TileIn, path_from_lists
 from services.local_planner.core.longitudinal import BrakingDecision, speed_profile
 from services.local_planner.core.path import prepare_path
 from services.local_planner.core.reference import reference_trajectory
+from tests import factories as F
 from tests import oracle_planner as oracle
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -295,3 +296,26 @@ def test_cost_terms_and_choice_match_the_oracle(fan, lookahead_m, d_eff, goal_ps
     else:  # a minimum-cost one; the lowest index when totals tie to the bit
         assert c.chosen >= 0 and close(totals[c.chosen], totals[chosen])
         assert c.chosen == chosen or totals[c.chosen] != totals[chosen]
+
+
+def test_warm_up_compiles_every_type_the_cycle_passes():
+    """Planner construction compiles the kernels here for the cycle's argument types: no cycle compiles one,
+    with a tile decoded from the wire (a read-only view) or an in-process one, forward or in reverse."""
+    planner = Planner(F.params("golf_cart"))
+    compiled = signatures()
+    assert set(compiled) == {"speed_profile", "reference_points", "route_tracks", "hold_corridor", "candidate_costs"}
+    scenes = ((F.curved_path(30.0), F.state(1.0, 0.2, 0.1, 1.2)), (F.reverse_path(10.0), F.state(9.0, 0.0, 0.0, -0.3)))
+    for path, s in scenes:
+        tile = F.world_tile([(6.0, -0.5, 7.0, 0.5), (4.0, 2.0, 5.0, 3.0)], s.x, s.y)
+        frozen = np.frombuffer(tile.data.tobytes(), np.float32).reshape(tile.data.shape)
+        for data in (tile.data, frozen):
+            out, _ = planner.step(PlannerState(), F.inputs(s, path, TileIn(data, tile.center_x, tile.center_y,
+                                                                            tile.resolution_m)))
+            assert out.diagnostics.reference is not None
+    assert signatures() == compiled
+
+
+def signatures() -> dict[str, int]:
+    """How many type signatures each kernel the planner calls has compiled (the helpers compile into them)."""
+    return {name: len(f.signatures) for name, f in vars(route_kernels).items()
+            if hasattr(f, "signatures") and not name.startswith("_")}
