@@ -2,7 +2,7 @@
 
 The numba boundary (docs/style.md, 3): contiguous arrays and scalars in,
 preallocated outputs, a status code per candidate; no Structs, no logging.
-Every kernel is cached on disk (`cache=True`) and release the GIL
+Every kernel is cached on disk (`cache=True`) and releases the GIL
 (`nogil=True`) so an emergency-brake callback in the same process is never
 held behind the optimizer. They run on the calling thread: on two shared cores
 a parallel region waits for a worker thread to be scheduled, which cost more
@@ -188,7 +188,8 @@ def _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v
     r_first = int(math.floor(min(min(v0, v1), min(v2, v3))))
     r_last = int(math.floor(max(max(v0, v1), max(v2, v3))))
     c_k = 0.0
-    lo_top, hi_top = math.inf, -math.inf  # the line v = r_first lies at or above every corner: no crossing
+    # v = r_first <= every corner's v: an edge meets that line only at a corner, which the corner checks read.
+    lo_top, hi_top = math.inf, -math.inf
     for r in range(r_first, r_last + 1):
         t = float(r + 1)
         lo_bot, hi_bot = _cross(au, av, aq, ak, t, math.inf, -math.inf)
