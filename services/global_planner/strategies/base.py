@@ -29,6 +29,9 @@ from common.vehicle import VehicleProfile
 class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # Fillet radius = vehicle minimum turning radius x this.
     turn_radius_margin: Annotated[float, Meta(ge=1.0, le=10.0)] = 1.2
+    # waypoints: a leading waypoint (not the last) within this of the start, or passed by it along the
+    # next leg within this of that leg, is already reached and dropped.
+    waypoint_reached_m: Annotated[float, Meta(ge=0.0, le=100.0)] = 1.0
     # Largest distance between consecutive path points (GlobalPath contract: <= 0.25 m).
     max_spacing_m: Annotated[float, Meta(gt=0.0, le=0.25)] = 0.25
     # Requests longer than this are refused (bounds the message size).
