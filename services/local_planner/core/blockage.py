@@ -76,7 +76,8 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     start, end = int(pp.seg_start[pointer]), int(pp.seg_end[pointer])
     s_vehicle = along_track(pp, pointer, x, y)
     res = float(tile.resolution_m)
-    length = float(fp.x.max() - fp.x.min())
+    xs = fp.x.tolist()  # a few points: Python's max and min are quicker than numpy's reductions
+    length = max(xs) - min(xs)
     step = min(max(0.25 * length, res), COARSE_MAX_M)
     n_coarse = int((min(float(pp.s[end]), s_vehicle + horizon_m) - s_vehicle) / step)
     if n_coarse <= 0:
