@@ -16,11 +16,13 @@ import math
 import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Iterator, Sequence
 
 import msgspec
+import numba
 
 from benchmarks.closed_loop import AT_REST_MPS, ClosedLoop, RunTrace
 from benchmarks.metrics import RunMetrics, measure
@@ -113,11 +115,21 @@ def worker_count(requested: int) -> int:
 
 
 def _single_threaded_worker() -> None:
-    # The planner's kernels spread candidates over the cores (prange); with one process per core that would
-    # oversubscribe them. Each candidate writes only its own rows, so the thread count changes no result.
-    import numba
-
+    # The planner's kernels spread candidates over the cores (prange). A lockstep run is one core's work: with a
+    # process per core more threads only oversubscribe them, and even alone they made the evaluator slower and
+    # its timings noisier on a shared machine (eval_golf_course: planner 0.5 s on one thread, 0.9-2.3 s on two).
+    # Each candidate writes only its own rows, so the thread count changes no result.
     numba.set_num_threads(1)
+
+
+@contextmanager
+def _one_numba_thread() -> Iterator[None]:
+    before = numba.get_num_threads()
+    _single_threaded_worker()
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
 
 
 def evaluate(work: Sequence[Job], on_done: Callable[[Job, Result, RunTrace], None] | None = None,
@@ -127,16 +139,17 @@ def evaluate(work: Sequence[Job], on_done: Callable[[Job, Result, RunTrace], Non
     A run depends only on its job (the seed is its only randomness), so spreading runs over `processes`
     worker processes (spawned afresh, not forked: a fork would copy numba's threading state; the compiled
     kernels come from numba's disk cache) gives the same records as one process, wall-clock timings aside.
-    `on_done` sees the runs as they finish.
+    Either way the compiled kernels run on one thread per run. `on_done` sees the runs as they finish.
     """
     work = list(work)
     if processes <= 1 or len(work) <= 1:
         out = []
-        for job in work:
-            result, trace = run_job(job)
-            out.append((result, trace))
-            if on_done is not None:
-                on_done(job, result, trace)
+        with _one_numba_thread():
+            for job in work:
+                result, trace = run_job(job)
+                out.append((result, trace))
+                if on_done is not None:
+                    on_done(job, result, trace)
         return out
     done: list[tuple[Result, RunTrace] | None] = [None] * len(work)
     context = multiprocessing.get_context("spawn")
