@@ -6,7 +6,8 @@ no logging; `cache=True` and `nogil=True` (the e-brake callback runs in the same
 compiles them before the first cycle. Each is a few microseconds of work, so none is parallel: starting the
 thread pool would cost more than it saves. No fastmath: each computes its numpy predecessor's expressions in
 the same order, so results are the same to the bit, except where libm's exp, atan, atan2 and hypot differ
-from numpy's vectorised ones in the last bit.
+from numpy's vectorised ones in the last bit, and where the corridor's nearest segment, chosen on squared
+distances, is another one within a last bit.
 
 Nothing here calls into `core/kernels.py` (numba's disk cache would not notice a change there): the
 blockage search hands its route poses to the stage 6 sweep itself, as one-step tracks (`route_tracks`).
