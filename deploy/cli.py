@@ -27,6 +27,7 @@ COMMANDS: dict[str, Command] = {
     "demo": Command("deploy.demo", "run a scenario mission end to end and summarize it"),
     "soak": Command("deploy.soak", "run the demo N times in a row: outcomes and the worst figures"),
     "router": Command("deploy.router", "run the Zenoh router"),
+    "certs": Command("deploy.certs", "development CA, identity certificates and their Zenoh TLS configs"),
     "mission": Command("deploy.mission_cli", "operator client: mission load | start | pause | resume | abort | status | watch"),
     "service": Command("services", "run one service in this process: steerstack service NAME ARGS"),
     "bench": Command("benchmarks.bench", "benchmarks: bench planner | bench threat | bench pipeline"),

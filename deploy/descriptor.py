@@ -22,8 +22,8 @@ from deploy.scheduling import POLICIES
 
 DESCRIPTOR_DIR = Path(__file__).resolve().parent / "descriptors"
 
-# tcp/HOST:PORT with HOST a name, an IPv4 address or a bracketed IPv6 address.
-_ENDPOINT = re.compile(r"^tcp/(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(?P<port>[0-9]{1,5})$")
+# tcp/HOST:PORT (or tls/, with a Zenoh TLS config) with HOST a name, an IPv4 address or a bracketed IPv6 address.
+_ENDPOINT = re.compile(r"^(?P<proto>tcp|tls)/(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):(?P<port>[0-9]{1,5})$")
 _MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 
 HOSTS = ("vehicle", "edge")  # host labels: on the vehicle's computer, or on the edge server
@@ -35,7 +35,7 @@ def split_endpoint(endpoint: str) -> tuple[str, int]:
     """`tcp/127.0.0.1:7447` -> ("127.0.0.1", 7447); `tcp/[::1]:7447` -> ("::1", 7447)."""
     m = _ENDPOINT.match(endpoint)
     if m is None:
-        raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT")
+        raise ValueError(f"endpoint {endpoint!r} must look like tcp/HOST:PORT (or tls/HOST:PORT)")
     port = int(m["port"])
     if port > 65535:
         raise ValueError(f"endpoint {endpoint!r}: port {port} must be in [0, 65535]")

@@ -8,8 +8,8 @@
 
 Every command takes `--vehicle V` (default: the one vehicle whose mission manager is alive) and
 `--connect ENDPOINT` (default: $STEERSTACK_CONNECT, else tcp/127.0.0.1:7447; `steerstack launch` prints
-its router's endpoint). Commands are `fleet/{v}/mission_manager/command` queries (`MissionRequest` ->
-`MissionReply`); status and watch also read `fleet/{v}/mission_manager/state`. A refused command prints
+its router's endpoint); `--zenoh-config FILE.json5` connects with the operator's TLS identity
+(docs/security.md). Commands are `fleet/{v}/mission_manager/command` queries (`MissionRequest` -> `MissionReply`); status and watch also read `fleet/{v}/mission_manager/state`. A refused command prints
 the mission manager's reason and exits 1; no mission manager, or no answer, exits 2.
 """
 
@@ -47,8 +47,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("action", choices=ACTIONS)
     p.add_argument("file", nargs="?", type=Path, help="mission or scenario TOML (load, start)")
     p.add_argument("--vehicle", help="vehicle id (default: the one whose mission manager is alive)")
-    p.add_argument("--connect", default=os.environ.get("STEERSTACK_CONNECT", DEFAULT_ENDPOINT),
-                   help="the router's endpoint (default $STEERSTACK_CONNECT or %(default)s)")
+    p.add_argument("--connect", help=f"the router's endpoint (default: --zenoh-config's, else $STEERSTACK_CONNECT, "
+                                     f"else {DEFAULT_ENDPOINT})")
+    p.add_argument("--zenoh-config", type=Path,
+                   help="a whole Zenoh config (JSON5: the operator's TLS identity); --connect given overrides its endpoint")
     p.add_argument("--mission-id", default="", help="id of a loaded or started mission (default: FILE's name)")
     p.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for an answer")
     p.add_argument("--count", type=int, default=0, help="watch: stop after this many state changes (0: never)")
@@ -144,21 +146,27 @@ def main(argv: list[str] | None = None, out=None) -> int:
         body = (request_from_file(args.action, args.file, args.mission_id) if args.file is not None
                 else MissionRequest(action="status" if args.action == "watch" else args.action,
                                     mission_id=args.mission_id))
-        cfg = BusConfig(mode="client", connect=[args.connect], listen=[])
+        if args.zenoh_config is not None:
+            cfg = BusConfig.from_flags(config_file=args.zenoh_config, mode="client",
+                                       connect=[args.connect] if args.connect else None)
+        else:
+            args.connect = args.connect or os.environ.get("STEERSTACK_CONNECT", DEFAULT_ENDPOINT)
+            cfg = BusConfig(mode="client", connect=[args.connect], listen=[])
     except (ConfigError, ValueError) as exc:
         print(f"mission {args.action}: {exc}", file=sys.stderr)
         return 2
     logs.configure("warning")
+    where = args.connect or f"the endpoints of {args.zenoh_config}"
     try:
         bus = Bus(cfg, logs.get("mission_cli"))
     except Exception as exc:  # zenoh's own error type: nothing listens there, or the config is refused
-        print(f"mission {args.action}: cannot connect to {args.connect}: {exc}", file=sys.stderr)
+        print(f"mission {args.action}: cannot connect to {where}: {exc}", file=sys.stderr)
         return 2
     try:
         try:
             vehicle = pick_vehicle(bus, args.vehicle, min(args.timeout, 2.0))
         except ValueError as exc:
-            print(f"mission {args.action}: {exc} (connected to {args.connect})", file=sys.stderr)
+            print(f"mission {args.action}: {exc} (connected to {where})", file=sys.stderr)
             return 2
         if args.action == "watch":
             return watch(bus, vehicle, args.count, out)
