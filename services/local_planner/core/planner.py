@@ -430,9 +430,14 @@ class Planner:
                                    blockage.distance_m if blockage is not None else None, ctx.stop_margin_m)
         u0, v_top = self._steer_rate_at_rest(direction)
         delta_now = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
-        kappa = direction * pursuit_curvature(s.x, s.y, travel, goal.x, goal.y)  # as a steering curvature
-        v_settle = steering_settle_limit(delta_now, kappa, veh.wheelbase_m, veh.max_steer_rad, u0, u0, v_top,
-                                         veh.steer_lag_s, ctx.steer_settle_heading_rad)
+        # Two curvatures the steering must reach (as steering curvatures): the pursuit arc's, to get back to the
+        # goal, and the path's where the vehicle is, to follow it there. Leaving a corner at full lock the
+        # first asks for full lock too; the second is the unwinding already due, at whatever speed is reached.
+        v_settle = min(
+            steering_settle_limit(delta_now, direction * kappa, veh.wheelbase_m, veh.max_steer_rad, u0, u0, v_top,
+                                  veh.steer_lag_s, ctx.steer_settle_heading_rad)
+            for kappa in (pursuit_curvature(s.x, s.y, travel, goal.x, goal.y), float(pp.path.kappa[ptr]))
+        )
         v_goal = min(goal.v_target, max(v_settle, ctx.v_min_mps))
         v_path = severity_modulation(v_goal, threat.severity, ctx.v_min_mps, ctx.severity_gain)
         return d_eff, braking_zone(d_eff, speed, veh.hard_decel_mps2, veh.comfort_decel_mps2, veh.max_accel_mps2,
