@@ -235,9 +235,16 @@ def _vehicle_rules(v: str) -> list[dict]:
         _rule(f"vehicle-{v}-alive", "ingress", ["liveliness_token"], [f"{keys.ROOT}/{v}/alive/*"]),
         _rule(f"vehicle-{v}-subscribes", "ingress", ["declare_subscriber"], [own, SHARED_STATE_ANY]),
         _rule(f"vehicle-{v}-receives", "egress", PUBLISH, [own, SHARED_STATE_ANY]),
-        # A declared publisher sends only once the router has told it of a subscriber.
-        _rule(f"vehicle-{v}-learns-its-subscribers", "egress", ["declare_subscriber"], [own]),
     ]
+
+
+def LEARN_SUBSCRIBERS(who: str) -> dict:  # noqa: N802 (reads as the rule it makes)
+    """A declared publisher sends only once the router has told it of a matching subscriber.
+
+    The rule must include the subscriber's key expression, and the recorder's is `fleet/**`,
+    so publishers learn of every subscription under `fleet/` (which keys are read, not the data).
+    """
+    return _rule(f"{who}-learn-subscribers", "egress", ["declare_subscriber"], [keys.ALL])
 
 
 # Rules shared by every identity of a role (ingress: what it may send; egress: what the router hands it).
@@ -246,6 +253,7 @@ ROLE_RULES: dict[str, list[dict]] = {
         # Explicit deny wins over the vehicle's own-subtree allow: paths and planner commands are the edge's.
         _rule("vehicles-never-publish-edge-keys", "ingress", PUBLISH, EDGE_OWNED, "deny"),
         _rule("vehicles-never-claim-edge-services", "ingress", ["liveliness_token"], EDGE_ALIVE, "deny"),
+        LEARN_SUBSCRIBERS("vehicles"),
     ],
     "edge": [
         _rule("edge-publishes-paths-and-commands", "ingress", PUBLISH, EDGE_OWNED),
@@ -256,7 +264,7 @@ ROLE_RULES: dict[str, list[dict]] = {
         _rule("edge-receives-all", "egress", PUBLISH, [keys.ALL]),
         _rule("edge-is-asked", "egress", ["query"], [PLAN_ANY, COMMAND_ANY]),
         _rule("edge-gets-plans", "egress", ["reply"], [PLAN_ANY]),
-        _rule("edge-learns-its-subscribers", "egress", ["declare_subscriber"], EDGE_OWNED),
+        LEARN_SUBSCRIBERS("edge"),
     ],
     "operator": [
         _rule("operator-commands", "ingress", ["query"], [COMMAND_ANY]),

@@ -68,7 +68,7 @@ def test_a_certificate_from_another_ca_is_refused(site, tmp_path):
 def test_amr1_cannot_publish_under_amr2(site):
     amr2_sub = site.session("amr2")
     own = subscribe(amr2_sub, "fleet/amr2/**")
-    shared = subscribe(amr2_sub, "fleet/amr1/localization/state")  # what amr2 may read of amr1
+    shared = subscribe(amr2_sub, "fleet/*/localization/state")  # what amr2 may read of the others
     amr1, amr2 = site.session("amr1"), site.session("amr2")
     amr2_ebrake = wait_subscribed(amr2, "fleet/amr2/threat/ebrake", own)
     amr1_state = wait_subscribed(amr1, "fleet/amr1/localization/state", shared)
@@ -201,3 +201,21 @@ def test_the_router_needs_a_listener_or_a_config(capsys):
 
     assert router.main([]) == 2
     assert "give --listen ENDPOINT or --zenoh-config FILE" in capsys.readouterr().err
+
+
+def test_an_identity_issued_after_the_routers_config_can_do_nothing(site):
+    edge_sub = site.session("edge1")
+    received = subscribe(edge_sub, "fleet/**")
+    certs.issue(site.dir, "amr9", "vehicle")  # the right CA, a name the router's policy does not list
+    conf = certs.zenoh_config(site.dir, "amr9", "vehicle", connect=[site.endpoint])
+    site.configs["amr9"] = certs.write_zenoh_config(site.dir / "amr9.json5", conf, "security test")
+    stranger = site.session("amr9")  # the session opens: the access control filters messages
+    stranger_sees = subscribe(site.session("amr9"), "fleet/amr1/**")  # another session: no local delivery
+    amr1 = wait_subscribed(site.session("amr1"), "fleet/amr1/localization/state", received)
+    stranger.put("fleet/amr9/localization/state", b"from amr9")
+    stranger.put("fleet/amr1/threat/ebrake", b"from amr9")
+    stranger.put("fleet/amr9/alive/ping", b"from amr9")
+    amr1.put(b"amr1 state")
+    received.wait_for(("fleet/amr1/localization/state", b"amr1 state"))
+    assert b"from amr9" not in received.payloads()
+    assert stranger_sees.items == []  # its subscription was refused too
