@@ -7,13 +7,21 @@ boundaries). Distances are exact: the distance between two polygons that do
 not overlap is the smallest vertex-to-edge distance either way; they overlap
 when two edges properly cross or one holds a vertex of the other.
 
-All functions are vectorised over numpy arrays of shape (N, 2).
+Points and edges are numpy arrays of shape (N, 2). The queries the simulator
+makes at every 50 Hz step (`convex_to_edges_distance`,
+`convex_to_disks_clearance`, `inside_polygon`) run as compiled loops (numba,
+cached on disk): a vectorised form allocated a (4, M, 2) array per query.
+They do the vectorised arithmetic in the same order, one pair at a time, so
+they return the same values
+(tests/unit/test_vehicle_sim_collision_compiled.py keeps the vectorised forms
+as the oracle).
 """
 
 from __future__ import annotations
 
 import math
 
+import numba as nb
 import numpy as np
 
 
@@ -36,52 +44,14 @@ def point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.linalg.norm(p[:, None, :] - closest, axis=2)
 
 
-def _cross(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """z of (a - o) x (b - o), broadcasting."""
-    return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (b[..., 0] - o[..., 0])
-
-
-def segments_cross(a1: np.ndarray, b1: np.ndarray, a2: np.ndarray, b2: np.ndarray) -> np.ndarray:
-    """Proper crossings of segments a1-b1 (N, 2) with a2-b2 (M, 2): bool (N, M).
-
-    Touching and collinear overlaps are not proper crossings; their distance is
-    0 through the vertex-to-edge distances, which is how callers see them.
-    """
-    A1, B1 = a1[:, None, :], b1[:, None, :]
-    A2, B2 = a2[None, :, :], b2[None, :, :]
-    d1 = _cross(A1, B1, A2)
-    d2 = _cross(A1, B1, B2)
-    d3 = _cross(A2, B2, A1)
-    d4 = _cross(A2, B2, B1)
-    return (d1 * d2 < 0.0) & (d3 * d4 < 0.0)
-
-
 def edges_of(poly: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Closed polygon (K, 2) -> edge starts and ends, each (K, 2)."""
     return poly, np.roll(poly, -1, axis=0)
 
 
-def inside_convex(points: np.ndarray, poly_ccw: np.ndarray) -> np.ndarray:
-    """Which points (N, 2) lie in or on the convex counter-clockwise polygon: bool (N,)."""
-    a, b = edges_of(poly_ccw)
-    return np.all(_cross(a[None, :, :], b[None, :, :], points[:, None, :]) >= 0.0, axis=1)
-
-
 def inside_polygon(point: np.ndarray, poly: np.ndarray) -> bool:
     """Even-odd rule for one point and a simple polygon of either winding."""
-    a, b = edges_of(poly)
-    px, py = point
-    straddles = (a[:, 1] > py) != (b[:, 1] > py)
-    dy = np.where(straddles, b[:, 1] - a[:, 1], 1.0)
-    x_at = a[:, 0] + (py - a[:, 1]) * (b[:, 0] - a[:, 0]) / dy
-    return bool(np.count_nonzero(straddles & (px < x_at)) % 2)
-
-
-def convex_to_points_distance(poly_ccw: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Distance from the convex polygon (area included) to each point (N, 2): 0 inside."""
-    a, b = edges_of(poly_ccw)
-    d = point_segment_distance(points, a, b).min(axis=1)
-    return np.where(inside_convex(points, poly_ccw), 0.0, d)
+    return bool(_inside_polygon(float(point[0]), float(point[1]), np.ascontiguousarray(poly, dtype=np.float64)))
 
 
 def convex_to_edges_distance(poly_ccw: np.ndarray, ea: np.ndarray, eb: np.ndarray) -> float:
@@ -92,22 +62,103 @@ def convex_to_edges_distance(poly_ccw: np.ndarray, ea: np.ndarray, eb: np.ndarra
     """
     if len(ea) == 0:
         return math.inf
-    pa, pb = edges_of(poly_ccw)
-    if segments_cross(pa, pb, ea, eb).any():
-        return 0.0
-    ends = np.concatenate([ea, eb])
-    if inside_convex(ends, poly_ccw).any():
-        return 0.0
-    from_vertices = point_segment_distance(poly_ccw, ea, eb).min()
-    to_vertices = point_segment_distance(ends, pa, pb).min()
-    return float(min(from_vertices, to_vertices))
+    as_f64 = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731  (the kernel's one layout)
+    return float(_convex_to_edges(as_f64(poly_ccw), as_f64(ea), as_f64(eb)))
 
 
 def convex_to_disks_clearance(poly_ccw: np.ndarray, disks: np.ndarray) -> float:
     """Smallest gap between the convex polygon and disks (D, 3: x, y, r); negative if overlapping."""
     if len(disks) == 0:
         return math.inf
-    return float((convex_to_points_distance(poly_ccw, disks[:, :2]) - disks[:, 2]).min())
+    return float(_convex_to_disks(np.ascontiguousarray(poly_ccw, dtype=np.float64),
+                                  np.ascontiguousarray(disks, dtype=np.float64)))
+
+
+# -- compiled forms of the per-step queries (the vectorised arithmetic, one pair at a time) ----------------------
+@nb.njit(cache=True, nogil=True)
+def _segment_distance(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
+    abx, aby = bx - ax, by - ay
+    apx, apy = px - ax, py - ay
+    len2 = abx * abx + aby * aby
+    t = (apx * abx + apy * aby) / len2 if len2 > 0.0 else 0.0
+    t = min(max(t, 0.0), 1.0)
+    dx, dy = px - (ax + t * abx), py - (ay + t * aby)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@nb.njit(cache=True, nogil=True)
+def _cross_xy(ox, oy, ax, ay, bx, by):  # pragma: no cover - compiled
+    return (ax - ox) * (by - oy) - (ay - oy) * (bx - ox)
+
+
+@nb.njit(cache=True, nogil=True)
+def _inside_convex_xy(poly, px, py):  # pragma: no cover - compiled
+    k = poly.shape[0]
+    for i in range(k):
+        j = (i + 1) % k
+        if not _cross_xy(poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1], px, py) >= 0.0:
+            return False
+    return True
+
+
+@nb.njit(cache=True, nogil=True)
+def _convex_to_point(poly, px, py):  # pragma: no cover - compiled
+    if _inside_convex_xy(poly, px, py):
+        return 0.0
+    k = poly.shape[0]
+    best = np.inf
+    for i in range(k):
+        j = (i + 1) % k
+        best = min(best, _segment_distance(px, py, poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1]))
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def _convex_to_disks(poly, disks):  # pragma: no cover - compiled
+    best = np.inf
+    for d in range(disks.shape[0]):
+        best = min(best, _convex_to_point(poly, disks[d, 0], disks[d, 1]) - disks[d, 2])
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def _convex_to_edges(poly, ea, eb):  # pragma: no cover - compiled
+    k, m = poly.shape[0], ea.shape[0]
+    for i in range(k):  # a proper crossing
+        j = (i + 1) % k
+        a1x, a1y, b1x, b1y = poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1]
+        for e in range(m):
+            a2x, a2y, b2x, b2y = ea[e, 0], ea[e, 1], eb[e, 0], eb[e, 1]
+            d1 = _cross_xy(a1x, a1y, b1x, b1y, a2x, a2y)
+            d2 = _cross_xy(a1x, a1y, b1x, b1y, b2x, b2y)
+            d3 = _cross_xy(a2x, a2y, b2x, b2y, a1x, a1y)
+            d4 = _cross_xy(a2x, a2y, b2x, b2y, b1x, b1y)
+            if d1 * d2 < 0.0 and d3 * d4 < 0.0:
+                return 0.0
+    for e in range(m):  # an edge end inside
+        if _inside_convex_xy(poly, ea[e, 0], ea[e, 1]) or _inside_convex_xy(poly, eb[e, 0], eb[e, 1]):
+            return 0.0
+    best = np.inf
+    for i in range(k):  # polygon vertices to the edges, edge ends to the polygon's sides
+        j = (i + 1) % k
+        for e in range(m):
+            best = min(best, _segment_distance(poly[i, 0], poly[i, 1], ea[e, 0], ea[e, 1], eb[e, 0], eb[e, 1]),
+                       _segment_distance(ea[e, 0], ea[e, 1], poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1]),
+                       _segment_distance(eb[e, 0], eb[e, 1], poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1]))
+    return best
+
+
+@nb.njit(cache=True, nogil=True)
+def _inside_polygon(px, py, poly):  # pragma: no cover - compiled
+    k = poly.shape[0]
+    crossings = 0
+    for i in range(k):
+        j = (i + 1) % k
+        ax, ay, bx, by = poly[i, 0], poly[i, 1], poly[j, 0], poly[j, 1]
+        if (ay > py) != (by > py):
+            if px < ax + (py - ay) * (bx - ax) / (by - ay):
+                crossings += 1
+    return crossings % 2 == 1
 
 
 def convex_in_box_clearance(poly: np.ndarray, bounds: tuple[float, float, float, float]) -> float:
@@ -118,3 +169,12 @@ def convex_in_box_clearance(poly: np.ndarray, bounds: tuple[float, float, float,
     xmin, ymin, xmax, ymax = bounds
     x, y = poly[:, 0], poly[:, 1]
     return float(np.min([x - xmin, xmax - x, y - ymin, ymax - y]))
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) the per-step queries before the first step: a first step that
+    compiles would stall the 50 Hz loop for a second in a fresh clone."""
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    convex_to_edges_distance(square, square + 2.0, square + 3.0)
+    convex_to_disks_clearance(square, np.array([[3.0, 3.0, 0.5]]))
+    inside_polygon(np.array([0.5, 0.5]), square)

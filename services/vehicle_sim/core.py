@@ -97,6 +97,7 @@ class VehicleSim:
             g = scenario.world.grid
             grid = GridCells(occupied, g.resolution_m, g.origin)
         self.world = TrueWorld(scenario.world, grid)
+        collision.warm_up()
         self._corners = np.asarray(self.profile.footprint_corners(), dtype=float)
 
         s = scenario.start
