@@ -50,8 +50,13 @@ def module_exists(module: str) -> bool:
         return False
 
 
-def join_endpoint(host: str, port: int) -> str:
-    return f"tcp/[{host}]:{port}" if ":" in host else f"tcp/{host}:{port}"
+def join_endpoint(host: str, port: int, proto: str = "tcp") -> str:
+    return f"{proto}/[{host}]:{port}" if ":" in host else f"{proto}/{host}:{port}"
+
+
+def _check_zenoh_config(field: str, path: str) -> None:
+    if path and not Path(path).is_file():
+        raise ValueError(f"{field}: zenoh config {path!r} is not a file")
 
 
 class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -67,6 +72,9 @@ class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     lease_ms: Annotated[int, Meta(ge=100, le=60_000)] = 1000
     # The router carries the e-brake between the threat service and the planner: realtime by default.
     router_scheduling: str = "realtime"
+    # Zenoh configs (JSON5; TLS and access control: docs/security.md). "": the flags alone.
+    router_zenoh_config: str = ""  # the router's (`steerstack router --zenoh-config`)
+    zenoh_config: str = ""  # the launcher's own session's, and every process's without its own
 
     def __post_init__(self) -> None:
         try:
@@ -79,6 +87,12 @@ class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             raise ValueError(f"bus.mode {self.mode!r} must be one of {MODES}")
         if port == 0 and not self.start_router:
             raise ValueError("bus.router: port 0 (pick a free port) needs bus.start_router = true")
+        _check_zenoh_config("bus.router_zenoh_config", self.router_zenoh_config)
+        _check_zenoh_config("bus.zenoh_config", self.zenoh_config)
+        if self.router.startswith("tls/") and not self.zenoh_config:
+            raise ValueError("bus.router: a tls/ router needs bus.zenoh_config (the certificates to connect with)")
+        if self.router.startswith("tls/") and self.start_router and not self.router_zenoh_config:
+            raise ValueError("bus.router: starting a tls/ router needs bus.router_zenoh_config (its certificate)")
 
 
 class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -93,8 +107,10 @@ class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     host: str = "edge"  # where it runs in a distributed deployment: one of HOSTS
     start_timeout_s: Annotated[float, Meta(gt=0.0, le=600.0)] = 30.0
     scheduling: str = "normal"  # one of scheduling.POLICIES (deploy/scheduling.py)
+    zenoh_config: str = ""  # its Zenoh config (its TLS identity); "": bus.zenoh_config
 
     def __post_init__(self) -> None:
+        _check_zenoh_config(f"process {self.name!r}: zenoh_config", self.zenoh_config)
         if self.host not in HOSTS:
             raise ValueError(f"process {self.name!r}: host {self.host!r} must be one of {HOSTS}")
         if self.scheduling not in POLICIES:

@@ -207,13 +207,14 @@ class Deployment:
         if port == 0:
             if not self.starts_router:
                 raise LaunchError(f"bus.router {self.router_endpoint}: port 0 needs a launch that starts the router")
-            self.router_endpoint = join_endpoint(host, free_port(host))
+            self.router_endpoint = join_endpoint(host, free_port(host), self.router_endpoint.split("/", 1)[0])
             port = split_endpoint(self.router_endpoint)[1]
         if self.starts_router:
             router = self._spawn(
                 "router",
                 ["-m", "deploy.router", "--listen", self.router_endpoint,
-                 "--lease-ms", str(self.descriptor.bus.lease_ms)],
+                 "--lease-ms", str(self.descriptor.bus.lease_ms),
+                 *self._zenoh_config_args(self.descriptor.bus.router_zenoh_config)],
                 alive_keys=[],
                 start_timeout_s=ROUTER_START_TIMEOUT_S,
                 scheduling=self.descriptor.bus.router_scheduling,
@@ -221,10 +222,11 @@ class Deployment:
             self._wait_started(router, lambda: tcp_reachable(host, port))
         elif not tcp_reachable(host, port, timeout_s=2.0):
             raise LaunchError(f"no router reachable at {self.router_endpoint} (this launch does not start one)")
-        self._bus = Bus(
-            BusConfig(mode="peer", connect=[self.router_endpoint], lease_ms=self.descriptor.bus.lease_ms),
-            logs.get("launcher"),
-        )
+        bus = self.descriptor.bus
+        own = (BusConfig.from_flags(config_file=bus.zenoh_config, mode="client", connect=[self.router_endpoint],
+                                    lease_ms=bus.lease_ms) if bus.zenoh_config
+               else BusConfig(mode="peer", connect=[self.router_endpoint], lease_ms=bus.lease_ms))
+        self._bus = Bus(own, logs.get("launcher"))
         self._bus.watch_alive(keys.alive_any(), self._liveliness.update)
         for proc in self.processes:
             child = self._spawn(
@@ -240,8 +242,10 @@ class Deployment:
         args = ["-m", proc.module_name]
         for v in self.descriptor.vehicles_of(proc):
             args += ["--vehicle", v]
-        args += ["--connect", self.router_endpoint, "--mode", self.descriptor.bus.mode,
-                 "--lease-ms", str(self.descriptor.bus.lease_ms)]
+        # A Zenoh config file (its TLS identity) says the mode itself: client, for the access control.
+        mode = self._zenoh_config_args(proc.zenoh_config or self.descriptor.bus.zenoh_config) \
+            or ["--mode", self.descriptor.bus.mode]
+        args += ["--connect", self.router_endpoint, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
         if self.scenario is not None:
             args += ["--scenario", self.scenario.source]
         if proc.service_name == "recorder":
@@ -249,6 +253,10 @@ class Deployment:
             if self.descriptor.source:
                 args += ["--descriptor", self.descriptor.source]
         return args + list(proc.args)
+
+    @staticmethod
+    def _zenoh_config_args(path: str) -> list[str]:
+        return ["--zenoh-config", str(Path(path).resolve())] if path else []
 
     def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float,
                scheduling: str = "normal") -> Child:
