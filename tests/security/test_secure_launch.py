@@ -17,7 +17,7 @@ DUMMY = "tests.integration.dummy_service"  # joins the bus and declares fleet/{v
 
 
 def secure_descriptor(site: Site, *processes: dict) -> Descriptor:
-    procs = [{"module": DUMMY, "start_timeout_s": 5.0, **p, "args": ["--service-name", p["name"]]} for p in processes]
+    procs = [{"module": DUMMY, **p, "args": ["--service-name", p["name"]]} for p in processes]
     bus = {"router": "tls/127.0.0.1:0", "router_zenoh_config": str(site.configs["router"]),
            "zenoh_config": str(site.configs["edge1"])}
     return decode_mapping({"vehicles": ["amr1", "amr2"], "bus": bus, "process": procs, "name": "secure"}, Descriptor)
@@ -41,7 +41,8 @@ def test_each_process_joins_the_tls_router_with_its_own_identity(tmp_path):
 def test_a_process_with_another_vehicles_identity_never_comes_up(tmp_path):
     site = Site(tmp_path)
     desc = secure_descriptor(
-        site, {"name": "threat", "vehicles": ["amr2"], "host": "vehicle", "zenoh_config": str(site.configs["amr1"])})
+        site, {"name": "threat", "vehicles": ["amr2"], "host": "vehicle", "zenoh_config": str(site.configs["amr1"]),
+               "start_timeout_s": 5.0})  # it never comes up, however long: the wait need not be long
     with Deployment(desc, recordings_dir=tmp_path / "runs") as dep:
         with pytest.raises(LaunchError, match="threat did not come up"):
             dep.start()  # amr1's certificate may not declare fleet/amr2/alive/threat
