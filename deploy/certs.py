@@ -87,6 +87,12 @@ def _check_role(role: str) -> str:
     return role
 
 
+def _check_days(days: int) -> int:
+    if not 1 <= days <= 36500:
+        raise CertError(f"--days {days} must be in [1, 36500]")
+    return days
+
+
 def _load_ca(directory: Path) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     key_path, cert_path = directory / CA_KEY, directory / CA_CERT
     if not key_path.is_file() or not cert_path.is_file():
@@ -105,6 +111,7 @@ def _now() -> dt.datetime:
 def init_ca(directory: Path, *, force: bool = False, days: int = CA_DAYS) -> Path:
     """Make DIR's development CA; returns the CA certificate's path."""
     directory = Path(directory)
+    _check_days(days)
     if (directory / CA_CERT).exists() and not force:
         raise CertError(f"{directory / CA_CERT} exists; --force replaces the CA (every issued certificate then fails)")
     directory.mkdir(parents=True, exist_ok=True)
@@ -150,6 +157,7 @@ def issue(directory: Path, name: str, role: str, *, hosts: list[str] | None = No
     directory = Path(directory)
     _check_name(name)
     _check_role(role)
+    _check_days(days)
     ca_key, ca_cert = _load_ca(directory)
     ident = Identity(name, role, directory / f"{name}.key", directory / f"{name}.pem")
     if ident.cert.exists() and not force:
@@ -375,6 +383,7 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="action", required=True)
     init = sub.add_parser("init", help="make DIR's development CA (ca.key, ca.pem)")
     init.add_argument("dir", type=Path)
+    init.add_argument("--days", type=int, default=CA_DAYS, help="validity (default %(default)s)")
     init.add_argument("--force", action="store_true", help="replace an existing CA")
     iss = sub.add_parser("issue", help="a key and a certificate for NAME, signed by DIR's CA")
     iss.add_argument("dir", type=Path)
@@ -398,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     try:
         if args.action == "init":
-            print(f"CA: {init_ca(args.dir, force=args.force)}")
+            print(f"CA: {init_ca(args.dir, force=args.force, days=args.days)}")
         elif args.action == "issue":
             ident = issue(args.dir, args.name, args.role, hosts=args.host, force=args.force, days=args.days)
             print(f"{ident.name} ({ident.role}): {ident.cert}, key {ident.key}")

@@ -49,6 +49,7 @@ def test_issue_signs_a_certificate_naming_the_identity_and_its_role(tmp_path, ca
     (["issue", "{d}", "amr1", "--role", "vehicle"], "amr1.pem exists; --force replaces it"),
     (["init", "{d}"], "ca.pem exists; --force replaces the CA"),
     (["issue", "{d}", "amr2", "--role", "vehicle", "--host", "bad host"], "neither an IP address nor a DNS name"),
+    (["issue", "{d}", "amr2", "--role", "vehicle", "--days", "0"], "--days 0 must be in [1, 36500]"),
     (["zenoh-config", "{d}", "amr2", "--role", "vehicle", "--connect", "tls/127.0.0.1:7447"],
      "no certificate for 'amr2'"),
     (["zenoh-config", "{d}", "amr1", "--role", "edge", "--connect", "tls/127.0.0.1:7447"],
