@@ -38,5 +38,8 @@ def rectangle_footprint(rear_m: float, front_m: float, width_m: float, resolutio
     return Footprint(x=x, y=y, cx=cx, cy=cy, radius=radius, levels=row_levels(max_cells))
 
 
-def vehicle_footprint(profile: VehicleProfile, resolution_m: float) -> Footprint:
-    return rectangle_footprint(profile.rear_overhang_m, profile.front_m, profile.width_m, resolution_m)
+def vehicle_footprint(profile: VehicleProfile, resolution_m: float, padding_m: float = 0.0) -> Footprint:
+    """The body grown by `padding_m` on every side (the context's footprint padding: a body edge between a
+    wall's cell centres reads a cell below 1.0, and the localization has its error too)."""
+    return rectangle_footprint(profile.rear_overhang_m + padding_m, profile.front_m + padding_m,
+                               profile.width_m + 2.0 * padding_m, resolution_m)

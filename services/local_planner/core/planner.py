@@ -224,7 +224,8 @@ class Planner:
     def footprint(self, resolution_m: float) -> Footprint:
         fp = self._footprints.get(resolution_m)
         if fp is None:
-            fp = self._footprints[resolution_m] = vehicle_footprint(self.params.vehicle, resolution_m)
+            fp = self._footprints[resolution_m] = vehicle_footprint(self.params.vehicle, resolution_m,
+                                                                    self.params.context.footprint_padding_m)
         return fp
 
     def prepared(self, path: PathIn) -> tuple[PreparedPath, np.ndarray]:
