@@ -6,6 +6,12 @@ goes on around the closed polyline (last point back to the first). It is
 released at `start_time_s` plus a seeded jitter in [0, start_jitter_s]; with
 `trigger_distance_m` set, not before the true vehicle footprint first comes
 within that distance of the actor (the caller reports that moment).
+
+Actors yield to a vehicle at rest: the simulator holds an actor (`hold`) for a
+step that would bring it within YIELD_GAP_M of a stopped vehicle's footprint,
+closer than it already is. A pedestrian does not walk into a truck standing in
+its way; a moving vehicle gets no such courtesy (a scripted crossing stays a
+test of the planner), and contact the vehicle causes is a collision as ever.
 """
 
 from __future__ import annotations
@@ -16,6 +22,8 @@ import msgspec
 import numpy as np
 
 from common.scenario import Actor
+
+YIELD_GAP_M = 0.2  # how close an actor comes to a stopped vehicle before it waits
 
 
 class ActorPose(msgspec.Struct, frozen=True):
@@ -39,6 +47,11 @@ class ActorTrack:
         self._cum = np.concatenate([[0.0], np.cumsum(seg)])
         timed = actor.trigger_distance_m is None
         self.release_s: float | None = actor.start_time_s + jitter_s if timed else None
+        self.held_s = 0.0  # time spent waiting for a stopped vehicle since the release
+
+    def hold(self, dt: float) -> None:
+        """Wait dt where it is (its script resumes from there)."""
+        self.held_s += dt
 
     def maybe_trigger(self, now_s: float, gap_to_vehicle_m: float) -> None:
         """Release a distance-triggered actor once the vehicle is close enough (and not before start_time_s)."""
@@ -53,7 +66,7 @@ class ActorTrack:
         if self.release_s is None or now_s <= self.release_s or length == 0.0 or speed == 0.0:
             x, y = self._points[0]
             return ActorPose(x=float(x), y=float(y), vx=0.0, vy=0.0)
-        s = speed * (now_s - self.release_s)
+        s = speed * max(now_s - self.release_s - self.held_s, 0.0)
         if self.actor.loop:
             s = math.fmod(s, length)
         elif s >= length:

@@ -31,11 +31,13 @@ from common.scenario import Scenario, load_grid
 from common.schemas import Obstacle
 from common.vehicle import VehicleProfile
 from services.vehicle_sim import collision
-from services.vehicle_sim.actors import ActorTrack, build_tracks
+from services.vehicle_sim.actors import YIELD_GAP_M, ActorTrack, build_tracks
 from services.vehicle_sim.noise import LocalizationNoise, perception_error
 from services.vehicle_sim.plant import PlantState, step_plant, wrap_angle
 from services.vehicle_sim.true_world import GridCells, TrueWorld
 
+
+STOPPED_MPS = 0.05  # the vehicle counts as at rest for the actors below this speed
 
 class SimParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # No fresh trajectory for this long (s): brake to a stop.
@@ -158,7 +160,24 @@ class VehicleSim:
         self.distance_travelled_m += math.hypot(self.state.x - before.x, self.state.y - before.y)
         self.noise.advance(dt)
         self.now_s = now_s
+        self._yield_to_a_stopped_vehicle(dt, now_s)
         self._update_truth(now_s)
+
+    def _yield_to_a_stopped_vehicle(self, dt: float, now_s: float) -> None:
+        """Hold each released actor whose step would bring it within YIELD_GAP_M of the vehicle at rest,
+        closer than it was (services/vehicle_sim/actors.py)."""
+        if abs(self.state.v) > STOPPED_MPS:
+            return
+        fp = self.footprint()
+        for track in self.tracks:
+            if track.release_s is None or now_s <= track.release_s:
+                continue
+            r = track.actor.radius_m
+            was, now = track.pose(now_s - dt), track.pose(now_s)
+            gap_now = collision.convex_to_disks_clearance(fp, np.array([[now.x, now.y, r]]))
+            gap_was = collision.convex_to_disks_clearance(fp, np.array([[was.x, was.y, r]]))
+            if gap_now < YIELD_GAP_M and gap_now < gap_was:
+                track.hold(dt)
 
     def _update_truth(self, now_s: float) -> None:
         fp = self.footprint()
