@@ -40,6 +40,7 @@ from benchmarks.planners import make_planner
 from common.scenario import Scenario
 from common.schemas import EmergencyBrake, GlobalPath, PlannerCommand, PlannerStatus
 from services.global_planner.node import GlobalPlannerNode
+from services.global_planner.world_view import planner_world
 from services.local_planner.core import PathIn
 from services.local_planner.node import Snapshot
 from services.local_planner.wire import path_in
@@ -118,7 +119,10 @@ class ClosedLoop:
         self.vehicle = SimNode(VEHICLE_ID, VehicleSim(scenario, self.profile, seed=seed), SIM_RATE_HZ, clock)
         self.threat = ThreatNode(VEHICLE_ID, _threat_core(scenario), self._on_ebrake, clock)
         self.mission = MissionNode(VEHICLE_ID, mission_params, clock)
-        self.global_planner = GlobalPlannerNode(VEHICLE_ID, self.profile, clock=clock)
+        # The world the live service loads, so a replan routes round a blockage here as it does live; no
+        # time budget (monotonic=None): a search bounded by wall time would not be deterministic.
+        self.global_planner = GlobalPlannerNode(VEHICLE_ID, self.profile, clock=clock,
+                                                world=planner_world(scenario), monotonic=None)
         self.limit_s = scenario.time_limit_s if time_limit_s is None else time_limit_s
         self.trace = RunTrace(scenario=scenario.name, planner=self.local.name, seed=seed)
         self.path_msg: GlobalPath | None = None

@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
+import msgspec
+
 from common.schemas import GlobalPath, Header, PlanRequest, Pose2D, Region
 from common.vehicle import VehicleProfile
 from services.global_planner.strategies import DensePath, PlanError, PlannerParams, StrategyInput, registry
@@ -122,6 +124,7 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
             f"{name}: this planner has no world (start it with --scenario or map = 'FILE.toml' in --params)"))
     cap = req.v_max_mps if req.v_max_mps is not None else math.inf
     stats: dict[str, float] = {}
+    avoid = regions_clear_of_start(req.avoid, req.start.x, req.start.y)
     try:
         setup = getattr(strategy, "setup", None)
         context = world.context(name, setup, vehicle, params) if setup is not None and world is not None else None
@@ -134,7 +137,7 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
             v_forward_mps=min(vehicle.max_speed_mps, cap),
             v_reverse_mps=min(vehicle.max_reverse_speed_mps, cap),
             world=world,
-            avoid=list(req.avoid),
+            avoid=avoid,
             context=context,
             implement_width_m=req.implement_width_m,
             headland_m=req.headland_m,
@@ -146,7 +149,7 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
         stats.update(getattr(exc, "stats", {}))
         return PlanOutcome(ok=False, reason=f"{name}: {exc}", strategy=name, stats=stats)
     stats.update(path.stats)
-    crossed = avoided_region_crossed(path, req.avoid)
+    crossed = avoided_region_crossed(path, avoid)
     if crossed:  # every strategy's output is checked: one that cannot route round a region must not pretend
         return PlanOutcome(ok=False, reason=f"{name}: {crossed}", strategy=name, stats=stats)
     static = world.raster(validation_resolution(vehicle)) if sees_world else None
@@ -159,6 +162,19 @@ def _plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams,
         warnings += [p for p in problems if p not in warnings and "kappa" not in p]  # curvature is warned already
     stats["path_length_m"] = round(path_length(path), 3)
     return PlanOutcome(ok=True, reason="; ".join(warnings), path=path, strategy=name, stats=stats)
+
+
+def regions_clear_of_start(avoid: list[Region], x: float, y: float) -> list[Region]:
+    """The regions to avoid, each one that holds the start shrunk to leave it just outside.
+
+    A replan after a blockage starts where the vehicle stopped, the stop margin short of the blocked point,
+    so inside the disk round it: refusing that start would refuse every replan. The vehicle may leave the
+    disk; a path that turns back into it is still refused."""
+    out = []
+    for r in avoid:
+        d = math.hypot(x - r.x, y - r.y)
+        out.append(msgspec.structs.replace(r, radius_m=d * (1.0 - 1e-6)) if d < r.radius_m else r)
+    return out
 
 
 def avoided_region_crossed(path: DensePath, avoid: list[Region]) -> str:

@@ -325,7 +325,8 @@ def test_no_feasible_waits_then_replans_to_the_remaining_waypoints():
     )
     assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, WAITING_CLEAR), (EXECUTING, RECOVERING)]
     # pointer 7 is past waypoint 0 (index 5): replan to waypoints 1 and 2 with their directions
-    assert of(RequestPlan, actions) == [RequestPlan("m1-r2", "m1", tuple(WAYPOINTS[1:]), (1, -1), "waypoints")]
+    # ... with the obstacle-aware strategy (replan_strategy "auto"), not the mission's own
+    assert of(RequestPlan, actions) == [RequestPlan("m1-r2", "m1", tuple(WAYPOINTS[1:]), (1, -1), "auto")]
     assert fsm.replans == 1 and fsm.reason == "no_feasible_trajectory for > 3 s: replan 1/2"
     assert planner_command(fsm) == CommandPlanner(True, "open_area_following", "m1-r1", "m1")  # keeps stopping safely
 
@@ -333,6 +334,13 @@ def test_no_feasible_waits_then_replans_to_the_remaining_waypoints():
     assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
     assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r2", "m1")]
     assert fsm.route.indices == (3, 8)
+
+
+def test_replan_strategy_empty_keeps_the_missions_own():
+    params = MissionParams(replan_strategy="")
+    fsm, actions, _ = play([(1.0, status("no_feasible_trajectory", pointer=7)), (4.01, Tick())],
+                           executing(params=params), params)
+    assert of(RequestPlan, actions)[0].strategy == "waypoints"
 
 
 def test_a_short_no_feasible_blip_clears_without_replanning():

@@ -38,7 +38,9 @@ Choices the brief left open:
   like `no_feasible_trajectory`, then replanned from the current pose with the
   blocked region to avoid (every blockage seen this mission accumulates); after
   `max_replans`, or when the global planner cannot route round it, the mission
-  FAILS with a reason starting "blocked".
+  FAILS with a reason starting "blocked". A replan asks for `replan_strategy`
+  (`auto`: the global planner's obstacle-aware search where it has a world),
+  not the mission's own strategy, which drew the line through the wall.
 - The replan count is per mission.
 - `load` keeps a mission (checked like a start) in any state; a start without
   waypoints starts it (the operator's `steerstack mission load FILE`, then `start`).
@@ -360,7 +362,8 @@ def _on_tick(fsm: MissionFsm, now_s: float, params: MissionParams) -> MissionFsm
 # --- transitions ------------------------------------------------------------
 
 
-def _request_plan(fsm: MissionFsm, waypoints: tuple[Pose2D, ...], directions: tuple[int, ...]) -> MissionFsm:
+def _request_plan(fsm: MissionFsm, waypoints: tuple[Pose2D, ...], directions: tuple[int, ...],
+                  strategy: str = "") -> MissionFsm:
     assert fsm.mission is not None
     n = fsm.plans_requested + 1
     pending = RequestPlan(
@@ -368,7 +371,7 @@ def _request_plan(fsm: MissionFsm, waypoints: tuple[Pose2D, ...], directions: tu
         mission_id=fsm.mission.mission_id,
         waypoints=waypoints,
         directions=directions,
-        strategy=fsm.mission.strategy,
+        strategy=strategy or fsm.mission.strategy,
         avoid=fsm.avoid,
     )
     return msgspec.structs.replace(fsm, pending=pending, plans_requested=n)
@@ -391,7 +394,7 @@ def _replan(fsm: MissionFsm, params: MissionParams) -> MissionFsm:
         recovering_from=fsm.hold,
         reason=f"{fsm.hold} for > {params.wait_before_replan_s:g} s: replan {n}/{params.max_replans}",
     )
-    return _request_plan(new, waypoints, directions)
+    return _request_plan(new, waypoints, directions, params.replan_strategy)
 
 
 def _enter_executing(fsm: MissionFsm, now_s: float, reason: str) -> MissionFsm:

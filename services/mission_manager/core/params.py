@@ -29,6 +29,9 @@ class MissionParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     plan_timeout_s: Annotated[float, Meta(gt=0.0, le=600.0)] = 5.0
     # Peers whose loss matters while the vehicle executes (EXECUTING, EMERGENCY_STOP).
     execution_peers: tuple[str, ...] = ("local_planner", "vehicle_sim", "threat")
+    # The global planner strategy a replan asks for ("": the mission's own). `auto` gets the obstacle-aware
+    # search (hybrid_astar) wherever the global planner has a world, so a replan can route round a blockage.
+    replan_strategy: str = "auto"
     # Mission contexts the local planner knows; a start with another name is rejected.
     contexts: tuple[str, ...] = CONTEXTS
 
