@@ -442,7 +442,8 @@ def main(argv: list[str] | None = None) -> int:
         with console.status(f"launching {desc.name} ({len(dep.processes)} processes)"):
             dep.start()
         console.print(f"[bold]running[/bold] {dep.run} via {dep.router_endpoint}; logs in {dep.log_dir}; Ctrl-C stops")
-        console.print(f"operator: steerstack mission status --connect {dep.router_endpoint}")
+        tls = " --zenoh-config OPERATOR.json5" if dep.router_endpoint.startswith("tls/") else ""  # docs/security.md
+        console.print(f"operator: steerstack mission status --connect {dep.router_endpoint}{tls}")
         ended = dep.wait(timeout_s=args.timeout)
     except KeyboardInterrupt:
         pass
