@@ -71,6 +71,7 @@ class RunMetrics(msgspec.Struct, frozen=True):
     sim_time_s: float
     wall_time_s: float
     real_time_factor: float
+    routes: int = 1  # routes planned and driven: more than one after a replan
 
 
 def wrap(a: float) -> float:
@@ -165,4 +166,5 @@ def measure(trace: RunTrace, scenario: Scenario) -> RunMetrics:
         sim_time_s=round(trace.sim_s, 3),
         wall_time_s=trace.wall_s,
         real_time_factor=trace.sim_s / trace.wall_s if trace.wall_s > 0 else math.inf,
+        routes=len(trace.paths),
     )

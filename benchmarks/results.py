@@ -224,7 +224,7 @@ def render_generated(results: Sequence[Result], traces: Sequence[RunTrace], coun
     counts = ", ".join(f"{f} {n}" for f, n in family_counts(count).items())
     failing = [r for r in results if not r.passed]
     header = ["planner", "runs", "success where a route exists", "runs with collision",
-              "blocked: stopped safely", "timeouts", "slowest run (real time)"]
+              "blocked: stopped safely or replanned round", "timeouts", "slowest run (real time)"]
     parts = [
         GENERATED_BEGIN,
         "## Generated worlds",
@@ -237,8 +237,9 @@ def render_generated(results: Sequence[Result], traces: Sequence[RunTrace], coun
         "Targets: at least 97 % success where a route exists, no collision, every blocked world stopped safely. "
         "A world with a route passes when it completes within its criteria (final position, and per family "
         "RMS or max deviation, heading, terminal steering reversals, e-brake; no false completion). A blocked "
-        "world passes only when the mission FAILED because the planner held the vehicle for what blocks the "
-        "route (reason `blocked`, or a baseline's `no_feasible_trajectory`), the vehicle at rest, no collision.",
+        "world passes when the mission FAILED because the planner held the vehicle for what blocks the "
+        "route (reason `blocked`, or a baseline's `no_feasible_trajectory`), the vehicle at rest, no collision, "
+        "or when it completed through a replan round the blockage (more than one route driven), no collision.",
         "",
         _table(header, generated_rows(results, by_family=False)),
         "",

@@ -42,7 +42,10 @@ def criteria_of(scenario: Scenario) -> Criteria:
 def failures(m: RunMetrics, c: Criteria) -> list[str]:
     """Why a run misses its criterion ([] when it passes)."""
     out = []
-    if m.outcome != c.outcome:
+    # A blocked world ends in a safe stop before the blockage, or in completion through a replan round it
+    # (the replan's obstacle-aware search found a way): both are what the mission manager should do.
+    replanned_round = c.outcome == "failed" and m.outcome == "completed" and m.routes > 1
+    if m.outcome != c.outcome and not replanned_round:
         out.append(f"outcome {m.outcome}")
     if m.collisions:
         out.append(f"{m.collisions} collision(s)")

@@ -14,6 +14,7 @@ explicit state of the shell: the revision counter per route id.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Callable
@@ -27,6 +28,7 @@ from services.global_planner.validate import path_length, path_problems, validat
 from services.global_planner.world_view import PlannerWorld
 
 AUTO = "auto"
+FALLBACK = "waypoints"  # what auto falls back to when the strategy it chose fails
 
 
 @dataclass(frozen=True)
@@ -103,6 +105,16 @@ def plan(req: PlanRequest, vehicle: VehicleProfile, params: PlannerParams = Plan
     pure function of its inputs."""
     t0 = clock() if clock is not None else 0.0
     outcome = _plan(req, vehicle, params, world, clock)
+    if not outcome.ok and req.strategy == AUTO and outcome.strategy not in ("", FALLBACK):
+        # auto is the best available: a search that cannot start or end (a start squeezed between posts
+        # closer than its margins allow) or finds nothing falls back to the plain line, which the avoided
+        # regions still bound; a mission's replan then gets what it got before there was a search.
+        fallback = _plan(msgspec.structs.replace(req, strategy=FALLBACK), vehicle, params, world, clock)
+        why = f"auto: {outcome.reason}; {FALLBACK} instead"
+        if fallback.ok:
+            outcome = dataclasses.replace(fallback, reason="; ".join(r for r in (why, fallback.reason) if r))
+        else:  # both reasons: the mission's failure names what stopped each
+            outcome = dataclasses.replace(outcome, reason=f"{why}: {fallback.reason}")
     if clock is not None:
         outcome.stats["planning_time_ms"] = round((clock() - t0) * 1e3, 3)
     return outcome

@@ -9,9 +9,13 @@ within that distance of the actor (the caller reports that moment).
 
 Actors yield to a vehicle at rest: the simulator holds an actor (`hold`) for a
 step that would bring it within YIELD_GAP_M of a stopped vehicle's footprint,
-closer than it already is. A pedestrian does not walk into a truck standing in
-its way; a moving vehicle gets no such courtesy (a scripted crossing stays a
-test of the planner), and contact the vehicle causes is a collision as ever.
+closer than it already is, for at most YIELD_MAX_S in all. A pedestrian does
+not walk into a truck standing in its way; a moving vehicle gets no such
+courtesy (a scripted crossing stays a test of the planner), and contact the
+vehicle causes is a collision as ever. The bound keeps a script a script: a
+vehicle that stopped on an actor's line and waits for it (an e-brake holds
+while the actor is that close) would otherwise wait for ever; after it the actor
+walks on, and contact counts.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 from common.scenario import Actor
 
 YIELD_GAP_M = 0.2  # how close an actor comes to a stopped vehicle before it waits
+YIELD_MAX_S = 5.0  # how long, in all, an actor waits for stopped vehicles
 
 
 class ActorPose(msgspec.Struct, frozen=True):
@@ -50,8 +55,9 @@ class ActorTrack:
         self.held_s = 0.0  # time spent waiting for a stopped vehicle since the release
 
     def hold(self, dt: float) -> None:
-        """Wait dt where it is (its script resumes from there)."""
-        self.held_s += dt
+        """Wait dt where it is (its script resumes from there), while it has waited less than YIELD_MAX_S."""
+        if self.held_s < YIELD_MAX_S:
+            self.held_s += dt
 
     def maybe_trigger(self, now_s: float, gap_to_vehicle_m: float) -> None:
         """Release a distance-triggered actor once the vehicle is close enough (and not before start_time_s)."""

@@ -100,3 +100,18 @@ def test_a_path_breaking_the_contract_is_refused(third_party):
     out = plan(PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=0.0, y=0.0, psi=0.0),
                            waypoints=[Pose2D(x=10.0, y=0.0)], strategy="straight_line"), AMR, world=world)
     assert not out.ok and "breaks the output contract" in out.reason and "footprint" in out.reason
+
+
+def test_auto_falls_back_to_the_line_when_its_search_cannot_start_and_the_line_is_clear_of_avoided_regions():
+    # A start closer to an obstacle than hybrid_astar's margins allow: auto plans the plain line instead;
+    # a line through a region to avoid is still refused.
+    import msgspec
+
+    world = PlannerWorld(World(bounds=(-5.0, -5.0, 30.0, 5.0), circles=[Circle(x=0.0, y=0.55, radius_m=0.2)]))
+    req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=0.0, y=0.0, psi=0.0),
+                      waypoints=[Pose2D(x=10.0, y=0.0)], strategy="auto")
+    out = plan(req, AMR, world=world)
+    assert out.ok and out.strategy == "waypoints" and out.reason.startswith("auto: hybrid_astar")
+    blocked = msgspec.structs.replace(req, avoid=[Region(x=5.0, y=0.0, radius_m=1.0)])
+    out = plan(blocked, AMR, world=world)
+    assert not out.ok and "avoid[0]" in out.reason

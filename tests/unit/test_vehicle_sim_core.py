@@ -310,13 +310,13 @@ def test_the_vehicle_brakes_on_an_ebrake_edge_and_refuses_trajectories_planned_b
     assert node.on_trajectory(stale, 0.2) == ""  # the flag fell: trajectories drive again
 
 
-def _crossing_actor_run(x_cross: float, start_v: float, v_cmd: float) -> tuple[float, int]:
+def _crossing_actor_run(x_cross: float, start_v: float, v_cmd: float, steps: int = 300) -> tuple[float, int]:
     """A pedestrian walks north along x = x_cross (from y = -4 to 4) while the AMR, at the origin facing east,
-    holds v_cmd; (minimum clearance, collisions) over 8 s."""
+    holds v_cmd; (minimum clearance, collisions) over `steps` steps of 20 ms (6 s by default)."""
     ped = Actor(id="p", kind="pedestrian", radius_m=0.3, path=[[x_cross, -4.0], [x_cross, 4.0]], speed_mps=1.2)
     sim = VehicleSim(scenario(actors=[ped], start=Start(x=0.0, y=0.0, psi=0.0, v=start_v)), seed=0)
     closest = math.inf
-    for i in range(1, 400):
+    for i in range(1, steps + 1):
         if v_cmd:
             sim.apply_trajectory(trajectory(v_cmd), (i - 1) * 0.02)
         sim.step(0.02, i * 0.02)
@@ -329,6 +329,14 @@ def test_an_actor_waits_for_a_vehicle_at_rest_in_its_way():
 
     closest, hits = _crossing_actor_run(0.3, 0.0, 0.0)  # through its body; no command: the watchdog holds it
     assert hits == 0 and YIELD_GAP_M <= closest < YIELD_GAP_M + 1.2 * 0.02 + 1e-9  # one step short of the gap
+
+
+def test_an_actor_waits_no_longer_than_its_bound_then_walks_on():
+    from services.vehicle_sim.actors import YIELD_MAX_S
+
+    # It reaches the gap after about 2.7 s; 2.7 + YIELD_MAX_S later it walks on into the stopped vehicle.
+    _, hits = _crossing_actor_run(0.3, 0.0, 0.0, steps=int((3.0 + YIELD_MAX_S + 1.0) / 0.02))
+    assert hits == 1
 
 
 def test_a_moving_vehicle_gets_no_such_courtesy():
