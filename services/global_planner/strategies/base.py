@@ -47,7 +47,7 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # A search that has not found a path by then is refused (never a hang).
     time_budget_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 3.0
     # hybrid_astar: expansions before it gives up (bounds memory as the time budget bounds time).
-    max_expansions: Annotated[int, Meta(ge=100, le=5_000_000)] = 50_000
+    max_expansions: Annotated[int, Meta(ge=100, le=5_000_000)] = 20_000
     # hybrid_astar: turning radius of the motion primitives = min turning radius x this.
     search_turn_radius_margin: Annotated[float, Meta(ge=1.0, le=3.0)] = 1.05
     # hybrid_astar: cost factor of reversing, and the cost (m) of each change of direction.
