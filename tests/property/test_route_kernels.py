@@ -303,7 +303,8 @@ def test_warm_up_compiles_every_type_the_cycle_passes():
     with a tile decoded from the wire (a read-only view) or an in-process one, forward or in reverse."""
     planner = Planner(F.params("golf_cart"))
     compiled = signatures()
-    assert set(compiled) == {"speed_profile", "reference_points", "route_tracks", "hold_corridor", "candidate_costs"}
+    assert {"speed_profile", "reference_points", "route_tracks", "hold_corridor", "candidate_costs",
+            "kernels.index_tile", "kernels.sweep_candidates", "kernels.rollout_candidates"} <= set(compiled)
     scenes = ((F.curved_path(30.0), F.state(1.0, 0.2, 0.1, 1.2)), (F.reverse_path(10.0), F.state(9.0, 0.0, 0.0, -0.3)))
     for path, s in scenes:
         tile = F.world_tile([(6.0, -0.5, 7.0, 0.5), (4.0, 2.0, 5.0, 3.0)], s.x, s.y)
@@ -316,6 +317,10 @@ def test_warm_up_compiles_every_type_the_cycle_passes():
 
 
 def signatures() -> dict[str, int]:
-    """How many type signatures each kernel the planner calls has compiled (the helpers compile into them)."""
-    return {name: len(f.signatures) for name, f in vars(route_kernels).items()
-            if hasattr(f, "signatures") and not name.startswith("_")}
+    """How many type signatures each kernel the planner calls has compiled (the helpers compile into them):
+    the route kernels' and stages 5-6's (kernels.py; the read-only wire tile once compiled index_tile mid-run)."""
+    out = {name: len(f.signatures) for name, f in vars(route_kernels).items()
+           if hasattr(f, "signatures") and not name.startswith("_")}
+    out.update({f"kernels.{name}": len(f.signatures) for name, f in vars(kernels).items()
+                if hasattr(f, "signatures") and not name.startswith("_")})
+    return out

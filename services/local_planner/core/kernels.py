@@ -350,6 +350,9 @@ def warm_up() -> None:
     """Compile (or load from the disk cache) every kernel before the first cycle."""
     tile = np.zeros((4, 4), np.float32)
     index = tile_index(tile, 2)
+    wire_tile = tile.copy()
+    wire_tile.setflags(write=False)  # a tile decoded from the wire is a read-only view: a type of its own
+    tile_index(wire_tile, 2)
     n, nc = 2, 2
     rates = np.zeros(nc)
     v = np.ones(n + 1)
