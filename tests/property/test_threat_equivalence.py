@@ -26,6 +26,7 @@ from common.world import rasterize
 from services.threat.core import ThreatCore, ThreatParams, ThreatState, TileSpec, cell_centre, cell_of, inflation_cost
 from services.threat.core.assessment import Finding, dynamic_findings
 from services.threat.core.tile import build_tile, static_cost_field
+from services.threat.core.kernels import PREDICTION_STEP_S
 
 VEHICLE = VehicleProfile(
     name="test", wheelbase_m=2.0, length_m=3.0, width_m=1.0, rear_overhang_m=0.5, track_m=0.8,
@@ -77,8 +78,10 @@ def oracle_to_corridor(c, px, py):
 def oracle_findings(c, speed_mps, obstacles, params) -> list[Finding]:
     found = []
     for ob in obstacles:
-        xs = np.array([ob.x, ob.x + ob.vx * params.prediction_s])
-        ys = np.array([ob.y, ob.y + ob.vy * params.prediction_s])
+        # Perceived, then every PREDICTION_STEP_S up to prediction_s (the last step cut to it).
+        n = math.ceil(params.prediction_s / PREDICTION_STEP_S - 1e-9) if params.prediction_s > 0 else 0
+        ts = np.minimum(np.arange(n + 1) * PREDICTION_STEP_S, params.prediction_s)
+        xs, ys = ob.x + ob.vx * ts, ob.y + ob.vy * ts
         s, e = oracle_to_corridor(c, xs, ys)
         r = ob.radius_m
         along = (s + r >= c.lead_m) & (s - r <= c.lead_m + c.length_m)

@@ -87,9 +87,9 @@ class ContextParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # context allows it: about the vehicle's width indoors, a few metres in the open.
     corridor_half_width_m: Annotated[float, _m(0.05, 50.0)] = 3.0
     # VI-B: the body the sweep reads is grown by this on every side (docs/paper-readings.md, Stage 6): the hard
-    # cut tests cells, and a body edge between a wall's cell centres, or a localization error, would let the
-    # true body touch what the tile shows as just below 1.0.
-    footprint_padding_m: Annotated[float, _m(0.0, 1.0)] = 0.05
+    # cut tests cells, and a body edge between a wall's cell centres, or a localization error, can let the
+    # true body touch what the tile shows as just below 1.0. It also closes tight gaps: a deployment's choice.
+    footprint_padding_m: Annotated[float, _m(0.0, 1.0)] = 0.0
 
     def __post_init__(self) -> None:
         pairs = [

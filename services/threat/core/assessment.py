@@ -17,7 +17,7 @@ The published flag rises with the raw flag and drops only after the raw flag
 has been clear for release_clear_s (EmergencyLatch).
 
 Dynamic obstacles are tested at their perceived position and where their
-velocity puts them after prediction_s; the nearer of the two counts.
+velocity puts them every PREDICTION_STEP_S up to prediction_s; the nearest counts.
 Static map obstacles (with params.static_threats) come from sampling the corridor on a half-cell grid
 against the static raster; their gap is conservative by up to half a cell.
 """

@@ -153,6 +153,9 @@ def to_corridor_into(px, py, x, y, psi, kappa, direction, straight, out_s, out_e
         out_s[i], out_e[i] = corridor_coords(px[i], py[i], x, y, psi, kappa, direction, straight)
 
 
+PREDICTION_STEP_S = 0.25  # spacing of the predicted positions a disk is tested at [s]
+
+
 @nb.njit(cache=True, nogil=True)
 def corridor_disks(  # pragma: no cover - compiled
     disks,                      # (n, 5) float64: x, y, vx, vy, radius of each obstacle [m, m/s]
@@ -161,7 +164,9 @@ def corridor_disks(  # pragma: no cover - compiled
     lead, half_width, outer_extra, length,          # its extent [m]
     out_gap, out_closing,       # (n,): gap [m] (NaN: not in the corridor) and closing speed [m/s]
 ):
-    """Each disk at its position and at its predicted one; the nearer of those reaching into the corridor counts.
+    """Each disk at its position and where its velocity puts it every PREDICTION_STEP_S up to prediction_s; the
+    nearest of those reaching into the corridor counts (a pedestrian about to step into the route is braked
+    for where it will be, not only where it is).
 
     The gap is the free travel from the leading edge (0 when it already touches); the closing speed is |v| plus
     the disk's velocity against the travel direction where the rear axle is abreast of it (corridor.py).
@@ -175,9 +180,11 @@ def corridor_disks(  # pragma: no cover - compiled
         best_gap = np.inf
         best_s = 0.0
         found = False
-        for k in range(2):  # 0: perceived, 1: predicted (a tie keeps the perceived position)
-            px = ox + vx * prediction_s if k == 1 else ox
-            py = oy + vy * prediction_s if k == 1 else oy
+        n_pred = int(math.ceil(prediction_s / PREDICTION_STEP_S - 1e-9)) if prediction_s > 0.0 else 0
+        for k in range(n_pred + 1):  # 0: perceived, then predicted (a tie keeps the earlier)
+            t = min(k * PREDICTION_STEP_S, prediction_s)
+            px = ox + vx * t
+            py = oy + vy * t
             s, e = corridor_coords(px, py, x, y, psi, kappa, direction, straight)
             along = (s + radius >= lead) and (s - radius <= lead + length)
             across = (e - radius <= half_width) and (e + radius >= -(half_width + outer_extra))

@@ -44,8 +44,8 @@ class ThreatParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     release_clear_s: Annotated[float, Meta(ge=0.0, le=60.0)] = 1.0
     # Severity reaches 1 at time-to-contact 0 and 0 at this horizon.
     ttc_horizon_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 4.0
-    # Dynamic obstacles are also tested where they will be after this long.
-    prediction_s: Annotated[float, Meta(ge=0.0, le=5.0)] = 0.5
+    # Dynamic obstacles are also tested where they will be (constant velocity) every 0.25 s up to this long.
+    prediction_s: Annotated[float, Meta(ge=0.0, le=5.0)] = 1.5
     # Static map obstacles raise `danger` and severity too. Off by default: the planner's
     # full-footprint SDF sweep already gates every candidate on them, and the paper's
     # obstacle threats are the perceived ones (section I, inputs table); a straight
