@@ -258,3 +258,34 @@ def write_contract_scenario(directory: Path) -> Path:
     path = directory / "contract_yard.toml"
     path.write_text(CONTRACT_SCENARIO_TOML)
     return path
+
+
+def amr_drive_toml(name: str, *, length: float, end_y: float = 0.0, limit_s: float = 30.0,
+                   bounds: tuple[float, float, float, float] = (-1.0, -1.5, 12.0, 1.5), extra: str = "",
+                   noise: str = "none", criteria: str = "") -> str:
+    """A short warehouse-AMR scenario: from the origin to (length, end_y), heading east, in `bounds`; `extra`
+    adds world tables, `criteria` a [criteria] `what` (the file then joins a suite)."""
+    text = f"""
+name = "{name}"
+vehicle = "warehouse_amr"
+time_limit_s = {limit_s}
+sdf_resolution_m = 0.05
+sdf_size_cells = 200
+inflation_m = 0.3
+
+[world]
+bounds = [{bounds[0]}, {bounds[1]}, {bounds[2]}, {bounds[3]}]
+{extra}
+[start]
+x = 0.0
+y = 0.0
+psi = 0.0
+
+[mission]
+waypoints = [[0.0, 0.0], [{length}, {end_y}, 0.0]]
+context = "precision_arrival"
+
+[noise]
+profile = "{noise}"
+"""
+    return text + (f'\n[criteria]\nwhat = "{criteria}"\n' if criteria else "")

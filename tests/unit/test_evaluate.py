@@ -10,30 +10,7 @@ from benchmarks.suite import failures
 from common.scenario import Criteria
 from benchmarks.metrics import measure
 from common.scenario import load_scenario
-
-CORRIDOR = """
-name = "{name}"
-vehicle = "warehouse_amr"
-time_limit_s = {limit}
-sdf_resolution_m = 0.05
-sdf_size_cells = 200
-inflation_m = 0.3
-
-[world]
-bounds = [-1.0, -1.5, 12.0, 1.5]
-{extra}
-[start]
-x = 0.0
-y = 0.0
-psi = 0.0
-
-[mission]
-waypoints = [[0.0, 0.0], [{length}, 0.0, 0.0]]
-context = "precision_arrival"
-
-[noise]
-profile = "none"
-"""
+from tests import factories as F
 
 WALL = """
 [[world.polygons]]
@@ -43,7 +20,7 @@ points = [[4.0, -1.5], [4.3, -1.5], [4.3, 1.5], [4.0, 1.5]]
 
 def scenario(tmp_path, name, length=4.0, limit=30.0, extra=""):
     p = tmp_path / f"{name}.toml"
-    p.write_text(CORRIDOR.format(name=name, length=length, limit=limit, extra=extra))
+    p.write_text(F.amr_drive_toml(name, length=length, limit_s=limit, extra=extra))
     return load_scenario(p)
 
 

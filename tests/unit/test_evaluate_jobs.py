@@ -8,33 +8,7 @@ import pytest
 from benchmarks.evaluate import main
 from benchmarks.suite import evaluate, jobs, worker_count
 from common.scenario import load_scenario
-
-SHORT = """
-name = "{name}"
-vehicle = "warehouse_amr"
-time_limit_s = 15.0
-sdf_resolution_m = 0.05
-sdf_size_cells = 200
-inflation_m = 0.3
-
-[world]
-bounds = [-1.0, -2.0, 8.0, 2.0]
-{extra}
-[start]
-x = 0.0
-y = 0.0
-psi = 0.0
-
-[mission]
-waypoints = [[0.0, 0.0], [{length}, {end_y}, 0.0]]
-context = "precision_arrival"
-
-[noise]
-profile = "indoor"
-
-[criteria]
-what = "a short drive"
-"""
+from tests import factories as F
 
 POST = """
 [[world.circles]]
@@ -52,7 +26,8 @@ def short_scenarios(tmp_path):
     out = []
     for name, length, end_y, extra in (("short_straight", 2.5, 0.0, ""), ("short_jog", 3.0, 0.5, POST)):
         p = tmp_path / f"{name}.toml"
-        p.write_text(SHORT.format(name=name, length=length, end_y=end_y, extra=extra))
+        p.write_text(F.amr_drive_toml(name, length=length, end_y=end_y, limit_s=15.0, bounds=(-1.0, -2.0, 8.0, 2.0),
+                                      extra=extra, noise="indoor", criteria="a short drive"))
         out.append(load_scenario(p))
     return out
 
