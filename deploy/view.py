@@ -236,15 +236,18 @@ def _check_connect(endpoints: list[str]) -> None:
 
 
 def start_live(connect: list[str], host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-               viz_rate_hz: float = 10.0) -> Viewer:
-    """Serve the deployment reached through `connect` (router endpoints) until `stop()`."""
+               viz_rate_hz: float = 10.0, zenoh_config: Path | None = None) -> Viewer:
+    """Serve the deployment reached through `connect` (router endpoints) until `stop()`; `zenoh_config` is a
+    whole Zenoh config (a TLS identity that may subscribe widely: docs/security.md)."""
     _check_connect(connect)
     log = logs.get("view")
     visualizer = _visualizer(viz_rate_hz)
     server = Server(host, port)
     try:
-        bus = Bus(BusConfig(mode="peer", connect=connect), log)
-    except Exception as exc:  # zenoh refuses the configuration
+        cfg = (BusConfig.from_flags(config_file=zenoh_config, connect=connect) if zenoh_config is not None
+               else BusConfig(mode="peer", connect=connect))
+        bus = Bus(cfg, log)
+    except Exception as exc:  # zenoh refuses the configuration (ValueError: the config file's own problem)
         server.stop()
         raise ViewError(f"--connect {' '.join(connect)}: cannot join: {exc}") from None
     live = LiveView(bus, Relay(server.context, visualizer, log))
@@ -367,7 +370,7 @@ def _serve_recording(args, stop: threading.Event) -> int:
 def _serve_live(args, stop: threading.Event) -> int:
     connect = args.connect or [DEFAULT_CONNECT]
     _check_connect(connect)
-    viewer = start_live(connect, args.host, args.port, args.viz_rate_hz)
+    viewer = start_live(connect, args.host, args.port, args.viz_rate_hz, args.zenoh_config)
     try:
         for ep in connect:
             host, port = split_endpoint(ep)
@@ -398,6 +401,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("recording", nargs="?", type=Path, help="MCAP recording to play back (its first file)")
     p.add_argument("--connect", action="append", default=[],
                    help=f"router endpoint of a live deployment (default {DEFAULT_CONNECT}); repeatable")
+    p.add_argument("--zenoh-config", type=Path,
+                   help="a whole Zenoh config (JSON5: the TLS identity for a secured router, docs/security.md)")
     p.add_argument("--host", default="127.0.0.1", help="address the WebSocket server binds (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"WebSocket port (default {DEFAULT_PORT}; 0: any)")
     p.add_argument("--rate", type=float, default=1.0, help="playback speed x real time (0: as fast as possible)")
