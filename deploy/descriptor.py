@@ -71,7 +71,7 @@ class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     mode: str = "peer"
     lease_ms: Annotated[int, Meta(ge=100, le=60_000)] = 1000
     # The router carries the e-brake between the threat service and the planner: realtime by default.
-    router_scheduling: str = "realtime"
+    router_scheduling: str = "high"
     # Zenoh configs (JSON5; TLS and access control: docs/security.md). "": the flags alone.
     router_zenoh_config: str = ""  # the router's (`steerstack router --zenoh-config`)
     zenoh_config: str = ""  # the launcher's own session's, and every process's without its own

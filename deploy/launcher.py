@@ -39,6 +39,7 @@ from common.bus import Bus, BusConfig
 from common.config import ConfigError
 from common.scenario import Scenario, load_scenario
 from deploy.scheduling import apply as apply_scheduling
+from deploy.scheduling import demote as demote_scheduling
 from deploy.descriptor import (
     Descriptor,
     ProcessSpec,
@@ -350,6 +351,9 @@ class Deployment:
     def stop(self) -> dict[str, int]:
         """Stop every process in reverse start order; returns each one's exit code."""
         routers = [c for c in self.children if c.name == "router"]
+        for c in self.children:  # no real-time thread left to starve the others while they close
+            if c.returncode is None:
+                demote_scheduling(c.popen.pid)
         for c in reversed([c for c in self.children if c.name != "router"]):
             self._stop_child(c)
         # The launcher's own session goes before the router it is linked through.

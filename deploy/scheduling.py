@@ -5,8 +5,16 @@ behind whatever else is runnable: the recorder decoding a tile, the mission mana
 computer gives its safety loop real-time priority for that reason; so does the launcher:
 
 - `realtime`: SCHED_RR at priority REALTIME_PRIORITY, low in the 1..99 range: above every normal process,
-  below the kernel's own threads. Round-robin, not FIFO, so two such processes share a core. None of ours
-  spins: each waits on its messages or its timer, and a cycle takes milliseconds of a 100 ms period.
+  below the kernel's own threads. Round-robin, not FIFO, so two such processes share a core. The shipped
+  descriptors give it to the safety loop's services (vehicle_sim, threat, local_planner): the e-brake's
+  worst live latency was 1.6 ms over 20 edges with it, 7.3 ms over 10 with `high`.
+- `high`: nice HIGH_NICE (-10): about ten times a normal process's share of the fair scheduler, and it
+  preempts a normal one when it wakes, yet nothing it does can starve the rest. The router's default: with
+  the router at `realtime`, a two-process launch on two busy cores once failed to stop within a minute
+  (its children never ran their SIGINT handlers), and the e-brake does not need it (peers link directly).
+
+Before it stops anything the launcher puts every thread of every child back to SCHED_OTHER (`demote`): a
+thread that spins while its session closes would otherwise keep its core from every normal process.
 - `background`: nice BACKGROUND_NICE (the recorder: it must hear everything, but a message it receives a
   few milliseconds later loses nothing: log times come from the message's arrival, stamps from its header).
 - `normal`: left as started.
@@ -20,8 +28,9 @@ from __future__ import annotations
 
 import os
 
-POLICIES = ("normal", "realtime", "background")
+POLICIES = ("normal", "high", "realtime", "background")
 REALTIME_PRIORITY = 10
+HIGH_NICE = -10
 BACKGROUND_NICE = 10
 FALLBACK_NICE = -10  # realtime refused: at least ahead of the normal processes, if nice may go negative
 
@@ -32,11 +41,12 @@ def apply(pid: int, policy: str) -> str:
         raise ValueError(f"scheduling {policy!r} must be one of {POLICIES}")
     if policy == "normal":
         return ""
-    if policy == "background":
+    if policy in ("background", "high"):
+        nice = BACKGROUND_NICE if policy == "background" else HIGH_NICE
         try:
-            os.setpriority(os.PRIO_PROCESS, pid, BACKGROUND_NICE)
+            os.setpriority(os.PRIO_PROCESS, pid, nice)
         except OSError as exc:
-            return f"nice {BACKGROUND_NICE} refused ({exc.strerror}): runs at normal priority"
+            return f"nice {nice} refused ({exc.strerror}): runs at normal priority"
         return ""
     try:
         os.sched_setscheduler(pid, os.SCHED_RR, os.sched_param(REALTIME_PRIORITY))
@@ -50,8 +60,23 @@ def apply(pid: int, policy: str) -> str:
         return f"SCHED_RR refused ({why}), nice {FALLBACK_NICE} refused ({exc.strerror}): runs at normal priority"
 
 
+def demote(pid: int) -> None:
+    """Every thread of `pid` back to SCHED_OTHER (its nice value kept); a thread already gone is skipped."""
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        return
+    for tid in tids:
+        try:
+            if os.sched_getscheduler(tid) != os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 def current(pid: int) -> str:
     """The policy `pid` runs under, as the launcher names them (for tests and `steerstack launch` output)."""
     if os.sched_getscheduler(pid) == os.SCHED_RR:
         return "realtime"
-    return "background" if os.getpriority(os.PRIO_PROCESS, pid) > 0 else "normal"
+    nice = os.getpriority(os.PRIO_PROCESS, pid)
+    return "background" if nice > 0 else "high" if nice < 0 else "normal"

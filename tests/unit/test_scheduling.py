@@ -36,6 +36,15 @@ def test_realtime_is_round_robin_or_says_what_it_did_instead(child):
         assert scheduling.current(child) == "realtime"
 
 
+def test_high_is_nice_minus_10_or_says_what_it_did_instead(child):
+    refused = scheduling.apply(child, "high")
+    if refused:
+        assert "nice -10 refused" in refused
+    else:
+        assert os.getpriority(os.PRIO_PROCESS, child) == scheduling.HIGH_NICE
+        assert scheduling.current(child) == "high"
+
+
 def test_normal_leaves_the_process_alone(child):
     assert scheduling.apply(child, "normal") == ""
     assert scheduling.current(child) == "normal"
@@ -46,3 +55,20 @@ def test_an_unknown_policy_is_a_clear_error():
         scheduling.apply(os.getpid(), "turbo")
     with pytest.raises(ValueError, match=r"process 'threat': scheduling 'turbo' must be one of"):
         ProcessSpec(name="threat", scheduling="turbo")
+
+
+def test_demote_puts_every_thread_back_to_the_normal_policy():
+    code = "import threading, time; [threading.Thread(target=time.sleep, args=(30,), daemon=True).start() for _ in range(3)]; time.sleep(30)"
+    p = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        import time
+        time.sleep(0.5)  # its threads are up
+        if scheduling.apply(p.pid, "realtime"):
+            pytest.skip("no privilege for SCHED_RR here")
+        for tid in os.listdir(f"/proc/{p.pid}/task"):  # threads started after the policy inherit it; set them all
+            os.sched_setscheduler(int(tid), os.SCHED_RR, os.sched_param(scheduling.REALTIME_PRIORITY))
+        scheduling.demote(p.pid)
+        assert all(os.sched_getscheduler(int(t)) == os.SCHED_OTHER for t in os.listdir(f"/proc/{p.pid}/task"))
+    finally:
+        p.kill()
+        p.wait()
