@@ -239,6 +239,7 @@ def run_demo(scenario: str, timeout_s: float | None = None, descriptor: str = "d
     samples = Samples()
     outcome, reason, t_start = "interrupted", "", time.monotonic()
     handlers = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even when it came in ignored (deploy/launcher.py)
     signal.signal(signal.SIGTERM, _interrupt)
     viewer = None
     try:

@@ -440,6 +440,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         console.print(f"[red]launch: {exc}[/red]")
         return 2
+    # Ctrl-C stops the launch even when SIGINT came in ignored (a background job of a non-interactive shell,
+    # some CI runners): a launcher that cannot be interrupted leaves its processes running.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     ended = "interrupted"
     try:

@@ -200,13 +200,15 @@ def write_descriptor(tmp_path: Path, *extra_args: str) -> Path:
     return path
 
 
-def launch_cli(tmp_path: Path, *args: str) -> subprocess.Popen:
+def launch_cli(tmp_path: Path, *args: str, sigint_ignored: bool = False) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "deploy.cli", "launch", *args, "--recordings", str(tmp_path / "rec")],
         cwd=REPO_ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        # As a background job of a non-interactive shell starts it: SIGINT ignored from birth.
+        preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if sigint_ignored else None,
     )
 
 
@@ -220,8 +222,9 @@ def test_launch_command_exits_non_zero_and_names_the_crashed_child(tmp_path):
 
 
 @pytest.mark.timeout(90)
-def test_launch_command_stops_everything_on_ctrl_c_and_exits_zero(tmp_path):
-    proc = launch_cli(tmp_path, str(write_descriptor(tmp_path)))
+@pytest.mark.parametrize("sigint_ignored", [False, True], ids=["sigint_default", "sigint_inherited_ignored"])
+def test_launch_command_stops_everything_on_ctrl_c_and_exits_zero(tmp_path, sigint_ignored):
+    proc = launch_cli(tmp_path, str(write_descriptor(tmp_path)), sigint_ignored=sigint_ignored)
     logs = wait_for_started(tmp_path, "two")
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
