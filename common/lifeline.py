@@ -31,7 +31,7 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 PARENT_GONE_EXIT_CODE = 1
 # After the launcher is gone the orderly stop (sessions closed, the recorder's file finished) gets this long;
 # then the process exits regardless: closing a Zenoh session whose router died with the launcher can hang.
-ORPHAN_GRACE_S = 1.2
+ORPHAN_GRACE_S = 2.5  # a clean-clone run once saw the orderly stop not begin within 1.2 s on two busy cores
 POLL_S = 0.1
 
 

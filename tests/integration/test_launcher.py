@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from common import lifeline
 from common.config import decode_mapping
 from deploy.descriptor import Descriptor
 from deploy.launcher import REPO_ROOT, Deployment, LaunchError
@@ -245,7 +246,7 @@ def test_a_sigkilled_launcher_leaves_no_child_running(tmp_path):
     finally:
         proc.kill()
         proc.communicate(timeout=10)
-    assert wait_for(lambda: not any(running(p) for p in pids), timeout_s=2.0), \
+    assert wait_for(lambda: not any(running(p) for p in pids), timeout_s=lifeline.ORPHAN_GRACE_S + 1.5), \
         f"still running after the launcher's SIGKILL: {sorted(p for p in pids if running(p))}"
     for name in ("one", "two"):  # SIGTERM from the kernel: the ordinary orderly stop
         assert "stopping" in log_events(logs / f"{name}.log")
