@@ -9,9 +9,10 @@ computer gives its safety loop real-time priority for that reason; so does the l
   descriptors give it to the safety loop's services (vehicle_sim, threat, local_planner): the e-brake's
   worst live latency was 1.6 ms over 20 edges with it, 7.3 ms over 10 with `high`.
 - `high`: nice HIGH_NICE (-10): about ten times a normal process's share of the fair scheduler, and it
-  preempts a normal one when it wakes, yet nothing it does can starve the rest. The router's default: with
-  the router at `realtime`, a two-process launch on two busy cores once failed to stop within a minute
-  (its children never ran their SIGINT handlers), and the e-brake does not need it (peers link directly).
+  preempts a normal one when it wakes, yet nothing it does can starve the rest. The router's default: the
+  e-brake does not need it at `realtime` (peers link directly; the worst live latency was 1.56 ms over 10
+  edges with the router at `high`), and where real time is not needed the policy that cannot starve the
+  rest is the safer one.
 
 Before it stops anything the launcher puts every thread of every child back to SCHED_OTHER (`demote`): a
 thread that spins while its session closes would otherwise keep its core from every normal process.
