@@ -90,6 +90,13 @@ class Case:
     inputs: PlannerInputs
 
 
+
+def _params(vehicle, n_candidates: int, sdf_shortcut: bool):
+    """Every case's parameters: the rollout context, 0.1 s steps, the candidate count and shortcut asked for."""
+    return load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
+                       optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
+                                                sdf_shortcut=sdf_shortcut))
+
 def cell_centres(rows: int, cols: int, res: float) -> tuple[np.ndarray, np.ndarray]:
     """(x, y) of every cell centre in metres from the tile centre; row 0 is north."""
     xs = (np.arange(cols) + 0.5) * res - cols * res / 2
@@ -136,9 +143,7 @@ def _inputs(path_x: np.ndarray, path_y: np.ndarray, ds: float, state: VehicleSta
 
 
 def paper_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
-    params = load_params(BENCH_VEHICLE, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
-                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
-                                                  sdf_shortcut=sdf_shortcut))
+    params = _params(BENCH_VEHICLE, n_candidates, sdf_shortcut)
     s = np.arange(240) * 0.25  # a 60 m gently curving path at 0.25 m spacing
     x, y = s, 1.5 * np.sin(s / 12.0)
     psi = np.arctan2(np.gradient(y), np.gradient(x))
@@ -148,9 +153,7 @@ def paper_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
 
 def parking_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
     vehicle = load_vehicle("parking_robot")
-    params = load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
-                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
-                                                  sdf_shortcut=sdf_shortcut))
+    params = _params(vehicle, n_candidates, sdf_shortcut)
     res, rows, cols = 0.1, 200, 200
     gx, gy = cell_centres(rows, cols, res)
     # Parked cars 4.5 m x 1.8 m with 0.6 m between them, both sides of a lane that leaves 0.4 m a side.
@@ -166,9 +169,7 @@ def parking_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
 
 def dense_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
     vehicle = load_vehicle("warehouse_amr")
-    params = load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
-                         optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
-                                                  sdf_shortcut=sdf_shortcut))
+    params = _params(vehicle, n_candidates, sdf_shortcut)
     res, rows, cols = 0.05, 200, 200
     gx, gy = cell_centres(rows, cols, res)
     pitch, post = vehicle.width_m + 0.2, 0.2  # 0.6 m clear between neighbouring posts
