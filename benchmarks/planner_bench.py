@@ -90,12 +90,12 @@ class Case:
     inputs: PlannerInputs
 
 
-
 def _params(vehicle, n_candidates: int, sdf_shortcut: bool):
     """Every case's parameters: the rollout context, 0.1 s steps, the candidate count and shortcut asked for."""
     return load_params(vehicle, "open_area_following", context_overrides=ROLLOUT_CONTEXT,
                        optimizer_overrides=dict(n_candidates=n_candidates, dt_s=0.1, max_steps=200,
                                                 sdf_shortcut=sdf_shortcut))
+
 
 def cell_centres(rows: int, cols: int, res: float) -> tuple[np.ndarray, np.ndarray]:
     """(x, y) of every cell centre in metres from the tile centre; row 0 is north."""
