@@ -27,7 +27,8 @@ from common.schemas import PlanRequest, Pose2D
 from common.vehicle import VehicleProfile, load_vehicle
 from services.global_planner.core import PlanOutcome, plan
 from services.global_planner.strategies.base import PlannerParams
-from services.global_planner.world_view import GraphEdge, GraphNode, PlannerWorld, RouteGraph
+from common.lane_graph import GraphEdge, GraphNode, RouteGraph
+from services.global_planner.world_view import PlannerWorld
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> Polygon:

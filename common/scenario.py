@@ -14,6 +14,7 @@ import msgspec
 from msgspec import Meta
 
 from common.config import ConfigError, load_toml, named_files, resolve_named
+from common.lane_graph import RouteGraph
 from common.vehicle import VehicleProfile, load_vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -52,6 +53,7 @@ class World(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     circles: list[Circle] = []
     polygons: list[Polygon] = []
     grid: OccupancyGrid | None = None
+    graph: RouteGraph | None = None  # the site's lanes or aisles (the route_graph strategy)
 
     def __post_init__(self) -> None:
         xmin, ymin, xmax, ymax = self.bounds
@@ -66,27 +68,83 @@ class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     v: float = 0.0
 
 
-class Mission(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """Waypoints as [x, y] or [x, y, psi]; `directions[i]` (+1/-1) is the leg ending at waypoint i."""
+TASK_KINDS = ("goto", "route", "cover", "park", "wait")
 
-    waypoints: list[list[float]]
+
+class Task(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One task of a mission (`[[mission.tasks]]`); see scenarios/README.md for each kind's defaults.
+
+    `waypoints` as [x, y] or [x, y, psi]: the goal pose (goto, park), the route (route) or the field's
+    boundary ring (cover); a wait task has none. `context` / `strategy` "": the kind's default.
+    """
+
+    kind: Literal["goto", "route", "cover", "park", "wait"]
+    waypoints: list[list[float]] = []
+    directions: list[int] = []
+    context: str = ""
+    strategy: str = ""
+    implement_width_m: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None  # cover
+    headland_m: Annotated[float, Meta(ge=0.0, le=200.0)] | None = None  # cover
+    duration_s: Annotated[float, Meta(ge=0.0, le=3600.0)] = 0.0  # wait
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind == "wait":
+            if self.waypoints:
+                raise ValueError("a wait task has no waypoints")
+            return
+        if not self.waypoints:
+            raise ValueError(f"a {self.kind} task needs waypoints")
+        if self.kind in ("goto", "park") and len(self.waypoints) != 1:
+            raise ValueError(f"a {self.kind} task has one goal pose, got {len(self.waypoints)} waypoints")
+        if self.kind == "park" and len(self.waypoints[0]) != 3:
+            raise ValueError("a park task's goal needs a heading: [x, y, psi]")
+        if self.kind == "cover" and self.implement_width_m is None:
+            raise ValueError("a cover task needs implement_width_m")
+        _check_waypoints(self.waypoints, self.directions, "waypoints")
+
+
+class Mission(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Either one route (`waypoints`, `directions`, `strategy`) or a sequence of `tasks`.
+
+    Waypoints as [x, y] or [x, y, psi]; `directions[i]` (+1/-1) is the leg ending at waypoint i.
+    `context` is the default mission context of every task that names none.
+    """
+
+    waypoints: list[list[float]] = []
     directions: list[int] = []
     context: str = "open_area_following"
     strategy: str = "waypoints"
+    tasks: list[Task] = []
 
     def __post_init__(self) -> None:
-        if not self.waypoints:
-            raise ValueError("mission.waypoints must not be empty")
-        for i, w in enumerate(self.waypoints):
-            if len(w) not in (2, 3):
-                raise ValueError(f"mission.waypoints[{i}] must be [x, y] or [x, y, psi], got {w}")
-        if self.directions and len(self.directions) != len(self.waypoints):
-            raise ValueError(
-                f"mission.directions has {len(self.directions)} entries, waypoints {len(self.waypoints)}"
-            )
-        for i, d in enumerate(self.directions):
-            if d not in (1, -1):
-                raise ValueError(f"mission.directions[{i}]={d} must be +1 or -1")
+        if self.tasks and self.waypoints:
+            raise ValueError("mission: give waypoints (one route) or tasks, not both")
+        if not self.tasks and not self.waypoints:
+            raise ValueError("mission.waypoints must not be empty (or give mission.tasks)")
+        _check_waypoints(self.waypoints, self.directions, "mission.waypoints")
+
+    def task_list(self) -> list[Task]:
+        """The mission as tasks: a plain route is one `route` task."""
+        if self.tasks:
+            return list(self.tasks)
+        return [Task(kind="route", waypoints=self.waypoints, directions=self.directions, strategy=self.strategy)]
+
+    def goal(self) -> list[float] | None:
+        """The last waypoint the mission drives to (None: only waits)."""
+        return next((t.waypoints[-1] for t in reversed(self.task_list()) if t.waypoints and t.kind != "cover"),
+                    None)
+
+
+def _check_waypoints(waypoints: list[list[float]], directions: list[int], where: str) -> None:
+    for i, w in enumerate(waypoints):
+        if len(w) not in (2, 3):
+            raise ValueError(f"{where}[{i}] must be [x, y] or [x, y, psi], got {w}")
+    if directions and len(directions) != len(waypoints):
+        raise ValueError(f"directions has {len(directions)} entries, {where} {len(waypoints)}")
+    for i, d in enumerate(directions):
+        if d not in (1, -1):
+            raise ValueError(f"directions[{i}]={d} must be +1 or -1")
 
 
 class Actor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):

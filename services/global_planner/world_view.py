@@ -12,56 +12,12 @@ long as the world).
 from __future__ import annotations
 
 import threading
-from pathlib import Path
-from typing import Annotated, Any
+from typing import Any
 
-import msgspec
-from msgspec import Meta
-
-from common.config import ConfigError, load_toml
+from common.config import ConfigError
+from common.lane_graph import RouteGraph, load_graph
 from common.scenario import Scenario, World, load_grid, load_world
 from common.world import StaticMap, rasterize
-
-
-class GraphNode(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    id: str
-    x: float
-    y: float
-
-
-class GraphEdge(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """A lane or aisle between two nodes; `one_way` lanes run from `a` to `b` only."""
-
-    a: str
-    b: str
-    one_way: bool = False
-    # Cost factor of driving it (a slow lane costs more than its length).
-    cost_factor: Annotated[float, Meta(ge=1.0, le=100.0)] = 1.0
-
-
-class RouteGraph(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    nodes: list[GraphNode]
-    edges: list[GraphEdge]
-
-    def __post_init__(self) -> None:
-        ids = [n.id for n in self.nodes]
-        if len(set(ids)) != len(ids):
-            raise ValueError("graph.nodes: node ids must be unique")
-        known = set(ids)
-        for i, e in enumerate(self.edges):
-            for end in (e.a, e.b):
-                if end not in known:
-                    raise ValueError(f"graph.edges[{i}]: unknown node {end!r}")
-            if e.a == e.b:
-                raise ValueError(f"graph.edges[{i}]: an edge from {e.a!r} to itself")
-
-
-class GraphFile(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    graph: RouteGraph
-
-
-def load_graph(path: str | Path) -> RouteGraph:
-    return load_toml(Path(path), GraphFile).graph
 
 
 class PlannerWorld:
@@ -101,8 +57,8 @@ def planner_world(scenario: Scenario | None, map_file: str = "", graph_file: str
         world, grid = scenario.world, load_grid(scenario)
     else:
         world, grid = None, None
-    graph = None
-    if graph_file:
+    graph = world.graph if world is not None else None  # the scenario's or map's own lanes
+    if graph_file:  # a graph file replaces them
         try:
             graph = load_graph(graph_file)
         except (OSError, ValueError) as exc:

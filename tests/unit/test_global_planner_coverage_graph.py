@@ -15,7 +15,8 @@ from services.global_planner.core import choose_strategy, plan
 from services.global_planner.strategies.base import PlannerParams
 from services.global_planner.strategies.coverage import inset
 from services.global_planner.validate import path_problems, validation_resolution
-from services.global_planner.world_view import GraphEdge, GraphNode, PlannerWorld, RouteGraph
+from common.lane_graph import GraphEdge, GraphNode, RouteGraph
+from services.global_planner.world_view import PlannerWorld
 
 CASES = cases()
 COVER = CASES["coverage"]

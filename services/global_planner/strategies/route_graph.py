@@ -1,6 +1,6 @@
 """The `route_graph` strategy: the shortest route over the world's lane graph, densified.
 
-The graph (world_view.RouteGraph: nodes, and lanes between them, optionally
+The graph (common.lane_graph.RouteGraph: nodes, and lanes between them, optionally
 one-way or costlier than their length) comes with the planner's world. The
 start and each waypoint join the graph at the nearest point of the nearest
 lane (a lane is entered or left part-way along it; a one-way lane only in its
@@ -22,7 +22,7 @@ import numpy as np
 from common.schemas import Pose2D
 from services.global_planner.strategies import waypoints
 from services.global_planner.strategies.base import DensePath, PlanError, StrategyInput
-from services.global_planner.world_view import RouteGraph
+from common.lane_graph import RouteGraph
 
 NAME = "route_graph"
 SEES_WORLD = True
