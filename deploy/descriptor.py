@@ -3,11 +3,15 @@
 A descriptor is a TOML file (format in `deploy/README.md`) decoded into the
 frozen Structs below; a bad value fails at load with the field path and the
 allowed range (common.config.ConfigError). The launcher (`deploy/launcher.py`)
-turns a descriptor into processes.
+turns a descriptor into processes. Without `[[host]]` tables one router (`[bus]`)
+carries everything; with them every host runs its own router, the vehicle
+routers link to the edge routers, and `launch --host vehicle:amr1` starts one
+host (docs/deploy.md).
 """
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import re
 from pathlib import Path
@@ -29,6 +33,14 @@ _MODULE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
 HOSTS = ("vehicle", "edge")  # host labels: on the vehicle's computer, or on the edge server
 MODES = ("peer", "client")  # how services join the router (common.runner --mode)
 Id = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_\-]+$")]
+# Services that only listen (publish nothing): one may run on each host for the same vehicle.
+LISTENERS = ("recorder",)
+# What a vehicle's router keeps on the vehicle by default: the safety loop's high-rate keys, read by
+# nothing on the edge. What does cross, and why, is in docs/deploy.md ("What crosses the link").
+VEHICLE_LOCAL_KEYS = tuple(
+    f"{keys.ROOT}/*/{t.service}/{t.topic}"
+    for t in (keys.SDF, keys.THREAT, keys.TRAJECTORY, keys.OBSTACLES, keys.GROUND_TRUTH, keys.PLANNER_CONFIG)
+)
 
 
 def split_endpoint(endpoint: str) -> tuple[str, int]:
@@ -52,6 +64,20 @@ def module_exists(module: str) -> bool:
 
 def join_endpoint(host: str, port: int, proto: str = "tcp") -> str:
     return f"{proto}/[{host}]:{port}" if ":" in host else f"{proto}/{host}:{port}"
+
+
+def router_zid(host: str) -> str:
+    """A host router's Zenoh id, fixed by its name: a vehicle router names the edge routers by it in its
+    uplink filter, on every machine that reads the same descriptor. Hex, no leading zero (Zenoh's rule)."""
+    digest = hashlib.sha256(f"steerstack-router/{host}".encode()).hexdigest()[:16]
+    return "1" + digest[1:] if digest[0] == "0" else digest
+
+
+def local_endpoint(endpoint: str) -> str:
+    """The endpoint a process on the same host connects to: a wildcard listener is reached on loopback."""
+    host, port = split_endpoint(endpoint)
+    proto = endpoint.split("/", 1)[0]
+    return join_endpoint({"0.0.0.0": "127.0.0.1", "::": "::1"}.get(host, host), port, proto)
 
 
 def _check_zenoh_config(field: str, path: str) -> None:
@@ -95,6 +121,49 @@ class BusSection(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             raise ValueError("bus.router: starting a tls/ router needs bus.router_zenoh_config (its certificate)")
 
 
+class HostSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One [[host]]: a computer with its own router. A vehicle host is named by its vehicle id."""
+
+    name: Id  # the edge's name, or the vehicle id of a vehicle host; `launch --host ROLE:NAME`
+    role: str  # one of HOSTS; the processes of that `host` label run here
+    # The router's listen endpoint; this host's processes connect to it (a 0.0.0.0 listener on loopback).
+    router: str
+    # How the other hosts reach this router ("": `router`); e.g. the edge's address on the site network.
+    address: str = ""
+    # Vehicle hosts: the hosts whose routers this router links to (connects to). []: every edge host.
+    links: list[Id] = []
+    # Vehicle hosts: key expressions its router never sends to the routers it links to (docs/deploy.md).
+    keep_local: list[str] = msgspec.field(default_factory=lambda: list(VEHICLE_LOCAL_KEYS))
+    zenoh_config: str = ""  # the router's Zenoh config (TLS, access control); "": the flags alone
+    scheduling: str = "high"  # the router's scheduling (deploy/scheduling.py)
+
+    def __post_init__(self) -> None:
+        where = f"host {self.name!r}"
+        if self.role not in HOSTS:
+            raise ValueError(f"{where}: role {self.role!r} must be one of {HOSTS}")
+        for field, ep in (("router", self.router), ("address", self.address)):
+            if ep:
+                try:
+                    split_endpoint(ep)
+                except ValueError as exc:
+                    raise ValueError(f"{where}: {field}: {exc}") from None
+        if self.role == "edge" and self.links:
+            raise ValueError(f"{where}: links: an edge router is linked to by the vehicles, it links to none")
+        if self.scheduling not in POLICIES:
+            raise ValueError(f"{where}: scheduling {self.scheduling!r} must be one of {POLICIES}")
+        _check_zenoh_config(f"{where}: zenoh_config", self.zenoh_config)
+
+    @property
+    def spec(self) -> str:
+        """`vehicle:amr1`, `edge:edge`: what `launch --host` names."""
+        return f"{self.role}:{self.name}"
+
+    @property
+    def reach(self) -> str:
+        """The endpoint the other hosts connect to."""
+        return self.address or self.router
+
+
 class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """One [[process]]: a service process serving one or more vehicles."""
 
@@ -132,6 +201,7 @@ class Descriptor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     scenario: str = ""  # scenario name or path; "": the services get no --scenario
     bus: BusSection = BusSection()
     process: list[ProcessSpec] = []
+    host: list[HostSpec] = []  # []: one router ([bus]) for all; else a router per host
     name: str = ""  # names runs (recordings/<name or scenario>-<time>)
     source: str = ""  # the file it was loaded from (set by load_descriptor)
 
@@ -147,19 +217,78 @@ class Descriptor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             for v in p.vehicles:
                 if v not in self.vehicles:
                     raise ValueError(f"process {p.name!r}: vehicle {v!r} is not in vehicles {self.vehicles}")
-            # Two processes publishing the same service's keys for one vehicle would fight.
+            # Two processes publishing the same service's keys for one vehicle would fight; a listener
+            # (the recorder) may run once per host label: one on the vehicle, one on the edge.
             for v in self.vehicles_of(p):
-                other = served.setdefault((p.service_name, v), p.name)
+                slot = (p.service_name, v, p.host if p.service_name in LISTENERS else "")
+                other = served.setdefault(slot, p.name)
                 if other != p.name:
                     raise ValueError(
                         f"processes {other!r} and {p.name!r} both serve {p.service_name} for vehicle {v!r}"
                     )
 
+        if self.host:
+            self._check_hosts()
+
+    def _check_hosts(self) -> None:
+        if self.bus.router != BusSection().router or self.bus.router_zenoh_config or not self.bus.start_router:
+            raise ValueError("bus.router, bus.router_zenoh_config and bus.start_router are for a descriptor "
+                             "without [[host]]: with hosts, each [[host]] names its router")
+        names = [h.name for h in self.host]
+        if len(set(names)) != len(names):
+            raise ValueError(f"host names {names} must be unique")
+        edges = [h.name for h in self.host if h.role == "edge"]
+        if len(edges) != 1:
+            raise ValueError(f"[[host]]: exactly one edge host is needed, got {edges}")
+        carried = [h.name for h in self.host if h.role == "vehicle"]
+        if sorted(carried) != sorted(self.vehicles):
+            raise ValueError(f"[[host]]: one vehicle host per vehicle, named by its id: vehicles {self.vehicles}, "
+                             f"vehicle hosts {carried}")
+        if self.bus.mode != "client":
+            raise ValueError("bus.mode: with [[host]] the services join their host's router as clients "
+                             "(mode = \"client\"), so nothing links past it")
+        for h in self.host:
+            for target in h.links:
+                if target not in edges:
+                    raise ValueError(f"host {h.name!r}: links: {target!r} is not an edge host ({edges})")
+            if h.router.startswith("tls/") and not (h.zenoh_config and self.bus.zenoh_config):
+                raise ValueError(f"host {h.name!r}: a tls/ router needs its zenoh_config and bus.zenoh_config")
+
     def vehicles_of(self, proc: ProcessSpec) -> list[str]:
         return list(proc.vehicles) or list(self.vehicles)
 
-    def alive_keys(self, proc: ProcessSpec) -> list[str]:
-        return [keys.alive(v, proc.service_name) for v in self.vehicles_of(proc)]
+    def host_named(self, spec: str) -> HostSpec:
+        """`vehicle:amr1`, `edge`, `vehicle` (when there is one vehicle host), `amr1`: one [[host]]."""
+        role, _, name = spec.partition(":")
+        if role not in HOSTS:  # a bare host name
+            role, name = "", spec
+        found = [h for h in self.host if (not role or h.role == role) and (not name or h.name == name)]
+        if len(found) != 1:
+            raise ValueError(f"--host {spec!r} must name one of {[h.spec for h in self.host]}")
+        return found[0]
+
+    def edge_host(self) -> HostSpec:
+        return next(h for h in self.host if h.role == "edge")
+
+    def links_of(self, host: HostSpec) -> list[HostSpec]:
+        """The routers a host's router connects to: its `links`, by default every edge router."""
+        if host.role == "edge":
+            return []
+        return [h for h in self.host if h.role == "edge" and (not host.links or h.name in host.links)]
+
+    def processes_on(self, host: HostSpec) -> list[ProcessSpec]:
+        """The processes of a host: its role's, and on a vehicle host only those serving its vehicle."""
+        return [p for p in self.process if p.host == host.role
+                and (host.role == "edge" or host.name in self.vehicles_of(p))]
+
+    def vehicles_on(self, proc: ProcessSpec, host: HostSpec | None) -> list[str]:
+        """The vehicles a process serves on a host: a vehicle host's process serves that vehicle only."""
+        if host is None or host.role == "edge":
+            return self.vehicles_of(proc)
+        return [host.name]
+
+    def alive_keys(self, proc: ProcessSpec, host: HostSpec | None = None) -> list[str]:
+        return [keys.alive(v, proc.service_name) for v in self.vehicles_on(proc, host)]
 
 
 def resolve(name_or_path: str | Path) -> Path:

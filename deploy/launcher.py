@@ -12,9 +12,15 @@ stopping them (SIGKILL) takes them with it: each child arms a parent-death
 SIGTERM for itself (common/lifeline.py), and all are forked from one
 long-lived thread because that signal follows the forking thread.
 
+A descriptor with `[[host]]` tables has a router per host (docs/deploy.md): a
+launch starts the routers of the hosts it runs (all, or the one `--host
+vehicle:amr1` names), each vehicle router linked to the edge routers, and every
+process connects to its own host's router in client mode.
+
 A run is named `<scenario or descriptor>-<UTC time>`; each child's output goes
 to `recordings/<run>/logs/<name>.log` and the recorder (any process of the
-`recorder` service) is told to write `recordings/<run>.mcap` and to store the
+`recorder` service) is told to write `recordings/<run>.mcap` (with hosts:
+`recordings/<run>-<process>.mcap`, one per recorder) and to store the
 descriptor in it.
 """
 
@@ -42,13 +48,17 @@ from deploy.scheduling import apply as apply_scheduling
 from deploy.scheduling import demote as demote_scheduling
 from deploy.descriptor import (
     Descriptor,
+    HostSpec,
     ProcessSpec,
     join_endpoint,
     load_descriptor,
+    local_endpoint,
     module_exists,
     override,
+    router_zid,
     split_endpoint,
 )
+from deploy.router import host_router_config
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 ROUTER_START_TIMEOUT_S = 10.0
@@ -69,6 +79,9 @@ class Child:
     log_path: Path
     alive_keys: list[str]
     start_timeout_s: float
+    scheduling: str = "normal"
+    is_router: bool = False
+    ready: Callable[[], bool] | None = None  # started: its tokens are up (a router: it accepts connections)
     popen: subprocess.Popen | None = None
     killed: bool = False  # ended on purpose with Deployment.kill
     stop_requested: bool = False  # the launcher sent SIGINT; an exit before that is a crash
@@ -185,10 +198,29 @@ class Deployment:
         self.mcap_path = Path(recordings_dir) / f"{self.run}.mcap"
         self.stop_timeout_s = stop_timeout_s
         self.on_progress = on_progress
-        # The router lives on the edge host: a vehicle-host launch connects to it.
-        self.starts_router = descriptor.bus.start_router and host in (None, "edge")
-        self.processes = [p for p in descriptor.process if host is None or p.host == host]
-        self.router_endpoint = descriptor.bus.router
+        self.recordings: dict[str, Path] = {}  # recorder process -> its MCAP
+        # With [[host]]: the hosts this launch runs, edge first, and each one's router listen endpoint.
+        self.hosts: list[HostSpec] = []
+        self.router_endpoints: dict[str, str] = {}
+        if descriptor.host:
+            try:
+                chosen = [descriptor.host_named(host)] if host else list(descriptor.host)
+            except ValueError as exc:
+                raise ConfigError(str(exc)) from None
+            self.hosts = sorted(chosen, key=lambda h: h.role != "edge")
+            self.starts_router = True
+            # (process, the host it runs on): a vehicle process runs once per vehicle host.
+            self.placed = [(p, h) for h in self.hosts for p in descriptor.processes_on(h)]
+            self.router_endpoint = self.hosts[0].router
+        else:
+            if host not in (None, "vehicle", "edge"):
+                raise ConfigError(f"--host {host!r}: descriptor {descriptor.name!r} declares no [[host]]; "
+                                  "give vehicle or edge")
+            # One router, on the edge host: a vehicle-host launch connects to it.
+            self.starts_router = descriptor.bus.start_router and host in (None, "edge")
+            self.placed = [(p, None) for p in descriptor.process if host is None or p.host == host]
+            self.router_endpoint = descriptor.bus.router
+        self.processes = [p for p, _ in self.placed]
         self.children: list[Child] = []
         self._bus: Bus | None = None
         self._liveliness = _Liveliness()
@@ -204,6 +236,33 @@ class Deployment:
             if not module_exists(proc.module_name):
                 raise LaunchError(f"process {proc.name!r}: module {proc.module_name} not found")
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        if self.hosts:
+            self._start_host_routers()
+        else:
+            self._start_router()
+        bus = self.descriptor.bus
+        mode = "client" if self.hosts else "peer"  # with hosts nothing links past its host's router
+        own_endpoint = local_endpoint(self.router_endpoint)
+        own = (BusConfig.from_flags(config_file=bus.zenoh_config, mode="client", connect=[own_endpoint],
+                                    lease_ms=bus.lease_ms) if bus.zenoh_config
+               else BusConfig(mode=mode, connect=[own_endpoint], lease_ms=bus.lease_ms))
+        self._bus = Bus(own, logs.get("launcher"))
+        self._bus.watch_alive(keys.alive_any(), self._liveliness.update)
+        names = [p.name for p, _ in self.placed]
+        for proc, on in self.placed:
+            name = proc.name if names.count(proc.name) == 1 else f"{proc.name}@{on.name}"
+            child = self._spawn(
+                name,
+                self._process_args(proc, on, name),
+                alive_keys=self.descriptor.alive_keys(proc, on),
+                start_timeout_s=proc.start_timeout_s,
+                scheduling=proc.scheduling,
+            )
+            child.ready = lambda c=child: self._liveliness.all_up(c.alive_keys)
+            self._wait_started(child)
+
+    def _start_router(self) -> None:
+        """The one router of a descriptor without hosts (when this launch starts it)."""
         host, port = split_endpoint(self.router_endpoint)
         if port == 0:
             if not self.starts_router:
@@ -219,38 +278,70 @@ class Deployment:
                 alive_keys=[],
                 start_timeout_s=ROUTER_START_TIMEOUT_S,
                 scheduling=self.descriptor.bus.router_scheduling,
+                is_router=True,
             )
-            self._wait_started(router, lambda: tcp_reachable(host, port))
+            router.ready = lambda: tcp_reachable(host, port)
+            self._wait_started(router)
         elif not tcp_reachable(host, port, timeout_s=2.0):
             raise LaunchError(f"no router reachable at {self.router_endpoint} (this launch does not start one)")
-        bus = self.descriptor.bus
-        own = (BusConfig.from_flags(config_file=bus.zenoh_config, mode="client", connect=[self.router_endpoint],
-                                    lease_ms=bus.lease_ms) if bus.zenoh_config
-               else BusConfig(mode="peer", connect=[self.router_endpoint], lease_ms=bus.lease_ms))
-        self._bus = Bus(own, logs.get("launcher"))
-        self._bus.watch_alive(keys.alive_any(), self._liveliness.update)
-        for proc in self.processes:
-            child = self._spawn(
-                proc.name,
-                self._process_args(proc),
-                alive_keys=self.descriptor.alive_keys(proc),
-                start_timeout_s=proc.start_timeout_s,
-                scheduling=proc.scheduling,
-            )
-            self._wait_started(child, lambda c=child: self._liveliness.all_up(c.alive_keys))
 
-    def _process_args(self, proc: ProcessSpec) -> list[str]:
+    def _start_host_routers(self) -> None:
+        """A router per launched host, edge first; a vehicle router links to its edge routers.
+
+        A vehicle router starts whether or not the edge is up (it keeps trying to link): the vehicle
+        must run through a partition, and may well start in one.
+        """
+        for h in self.hosts:
+            ip, port = split_endpoint(h.router)
+            if port == 0:
+                port = free_port({"0.0.0.0": "127.0.0.1", "::": "::1"}.get(ip, ip))
+            self.router_endpoints[h.name] = join_endpoint(ip, port, h.router.split("/", 1)[0])
+        self.router_endpoint = self.router_endpoints[self.hosts[0].name]
+        for h in self.hosts:
+            links = self.descriptor.links_of(h)
+            connect = []
+            for target in links:
+                if target.name in self.router_endpoints and not target.address:
+                    connect.append(local_endpoint(self.router_endpoints[target.name]))
+                elif split_endpoint(target.reach)[1] == 0:
+                    raise LaunchError(f"host {h.name!r} links to {target.name!r}, whose router has port 0 and "
+                                      "is not started by this launch: give it a fixed port or an address")
+                else:
+                    connect.append(target.reach)
+            config = self.run_dir / f"router-{h.name}.json5"
+            config.write_text(host_router_config(
+                h.zenoh_config or None, router_zid(h.name),
+                keep_local=h.keep_local if h.role == "vehicle" else [],
+                uplink_zids=[router_zid(t.name) for t in links]))
+            listen = self.router_endpoints[h.name]
+            name = "router" if len(self.hosts) == 1 else f"router-{h.name}"
+            args = ["-m", "deploy.router", "--listen", listen, "--zenoh-config", str(config.resolve()),
+                    "--lease-ms", str(self.descriptor.bus.lease_ms)]
+            for ep in connect:
+                args += ["--connect", ep]
+            router = self._spawn(name, args, alive_keys=[], start_timeout_s=ROUTER_START_TIMEOUT_S,
+                                 scheduling=h.scheduling, is_router=True)
+            ip, port = split_endpoint(listen)
+            router.ready = lambda ip=ip, port=port: tcp_reachable(ip, port)
+            self._wait_started(router)
+
+    def _process_args(self, proc: ProcessSpec, on: HostSpec | None = None, name: str = "") -> list[str]:
         args = ["-m", proc.module_name]
-        for v in self.descriptor.vehicles_of(proc):
+        for v in self.descriptor.vehicles_on(proc, on):
             args += ["--vehicle", v]
         # A Zenoh config file (its TLS identity) says the mode itself: client, for the access control.
         mode = self._zenoh_config_args(proc.zenoh_config or self.descriptor.bus.zenoh_config) \
             or ["--mode", self.descriptor.bus.mode]
-        args += ["--connect", self.router_endpoint, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
+        router = local_endpoint(self.router_endpoints[on.name]) if on is not None else self.router_endpoint
+        args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
         if self.scenario is not None:
             args += ["--scenario", self.scenario.source]
         if proc.service_name == "recorder":
-            args += ["--out", str(self.mcap_path)]
+            out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")
+            self.recordings[name or proc.name] = out
+            if on is not None and len(self.recordings) == 1:
+                self.mcap_path = out  # the first recorder's is the run's recording
+            args += ["--out", str(out)]
             if self.descriptor.source:
                 args += ["--descriptor", self.descriptor.source]
         return args + list(proc.args)
@@ -260,8 +351,15 @@ class Deployment:
         return ["--zenoh-config", str(Path(path).resolve())] if path else []
 
     def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float,
-               scheduling: str = "normal") -> Child:
-        child = Child(name, [sys.executable, *args], self.log_dir / f"{name}.log", alive_keys, start_timeout_s)
+               scheduling: str = "normal", is_router: bool = False) -> Child:
+        child = Child(name, [sys.executable, *args], self.log_dir / f"{name}.log", alive_keys, start_timeout_s,
+                      scheduling=scheduling, is_router=is_router)
+        self._popen(child)
+        self.children.append(child)
+        return child
+
+    def _popen(self, child: Child) -> None:
+        name, scheduling = child.name, child.scheduling
         env = dict(os.environ, PYTHONUNBUFFERED="1", **lifeline.parent_pid_env())
         # Children import the stack from this checkout even when it is not installed.
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
@@ -276,12 +374,10 @@ class Deployment:
             log_line = f"launcher: {name} asked for {scheduling} scheduling: {refused}\n"
             with open(child.log_path, "a") as log:
                 log.write(log_line)
-        self.children.append(child)
-        return child
 
-    def _wait_started(self, child: Child, ready: Callable[[], bool]) -> None:
+    def _wait_started(self, child: Child) -> None:
         t0 = time.monotonic()
-        while not ready():
+        while not child.ready():
             if child.returncode is not None:
                 raise LaunchError(
                     f"{child.name} exited with code {child.returncode} while starting; "
@@ -335,6 +431,20 @@ class Deployment:
         if c.returncode is None:
             c.popen.send_signal(sig)
 
+    def restart(self, name: str) -> float:
+        """Start again a process ended with kill() (same command line, its log appended); returns once it
+        is up again (its tokens, a router's listener), raising LaunchError as start() does. Returns the
+        seconds from the restart to up."""
+        c = self.child(name)
+        if c.returncode is None:
+            raise LaunchError(f"{name} is still running: kill() it first")
+        c.popen.wait()
+        t0 = time.monotonic()
+        self._popen(c)
+        c.killed = c.stop_requested = c.forced = False
+        self._wait_started(c)
+        return time.monotonic() - t0
+
     def wait(self, until: Callable[[], bool] | None = None, timeout_s: float | None = None, poll_s: float = 0.1) -> str:
         """Block until `until()` is true ("condition"), the timeout ("timeout") or a crash ("crashed")."""
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
@@ -350,17 +460,17 @@ class Deployment:
     # -- stop ----------------------------------------------------------------
     def stop(self) -> dict[str, int]:
         """Stop every process in reverse start order; returns each one's exit code."""
-        routers = [c for c in self.children if c.name == "router"]
+        routers = [c for c in self.children if c.is_router]
         for c in self.children:  # no real-time thread left to starve the others while they close
             if c.returncode is None:
                 demote_scheduling(c.popen.pid)
-        for c in reversed([c for c in self.children if c.name != "router"]):
+        for c in reversed([c for c in self.children if not c.is_router]):
             self._stop_child(c)
         # The launcher's own session goes before the router it is linked through.
         if self._bus is not None:
             self._bus.close()
             self._bus = None
-        for c in routers:
+        for c in reversed(routers):  # vehicle routers before the edge router they link to
             self._stop_child(c)
         return {c.name: c.returncode for c in self.children}
 
@@ -405,7 +515,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("descriptor", help="descriptor name (default, fleet) or path to a .toml")
     p.add_argument("--scenario", help="scenario name or path (overrides the descriptor's)")
     p.add_argument("--vehicle", action="append", help="vehicle id (overrides the descriptor's list); repeatable")
-    p.add_argument("--host", choices=["vehicle", "edge"], help="start only the processes of this host label")
+    p.add_argument("--host", help="start only this host's router and processes: vehicle | edge, or with [[host]] "
+                                  "tables ROLE:NAME, e.g. vehicle:amr1 (docs/deploy.md)")
     p.add_argument("--timeout", type=float, help="stop after this many seconds (default: run until Ctrl-C)")
     p.add_argument("--recordings", type=Path, default=Path("recordings"), help="where runs land")
     return p
