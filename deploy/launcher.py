@@ -413,6 +413,11 @@ class Deployment:
             c.name: c.returncode is None and self._liveliness.all_up(c.alive_keys) for c in self.children
         }
 
+    def alive_tokens(self) -> set[str]:
+        """The liveliness tokens `fleet/*/alive/*` this launch's session sees now (any host's)."""
+        with self._liveliness.changed:
+            return set(self._liveliness.up)
+
     def crashed(self) -> list[str]:
         """Processes that died before being asked to stop, or stopped with a non-zero code.
 
