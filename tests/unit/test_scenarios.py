@@ -22,6 +22,8 @@ NAMES = scenario_format.available()
 # Outdoors the GNSS error is metres; keep a wider true margin there.
 MIN_NOMINAL_CLEARANCE_M = {"warehouse_amr": 0.3}
 OUTDOOR_CLEARANCE_M = 1.0
+# Routes drawn into a wall on purpose that must still complete (the mission's replan goes round it).
+ROUTED_INTO_A_WALL = {"eval_blocked_corridor"}
 
 
 @pytest.mark.parametrize("name", NAMES)
@@ -35,7 +37,10 @@ def test_start_pose_is_collision_free(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_start_is_on_the_route_heading_along_the_first_leg(name):
     sc = load_scenario(name)
-    first, second = sc.mission.waypoints[0], sc.mission.waypoints[1]
+    task = sc.mission.task_list()[0]
+    if sc.mission.tasks and (task.kind != "route" or len(task.waypoints) < 2):
+        pytest.skip("the first task is planned from wherever the vehicle stands (goto, park, cover, a lane-graph stop)")
+    first, second = task.waypoints[0], task.waypoints[1]
     assert (sc.start.x, sc.start.y) == pytest.approx(tuple(first[:2]))
     leg = math.atan2(second[1] - first[1], second[0] - first[0])
     assert math.cos(sc.start.psi - leg) == pytest.approx(1.0)
@@ -49,14 +54,20 @@ def test_nominal_route_keeps_clear(name):
     profile = sim.profile
     need = MIN_NOMINAL_CLEARANCE_M.get(profile.name, OUTDOOR_CLEARANCE_M)
     corners = np.asarray(profile.footprint_corners())
-    blocked = sc.criteria is not None and sc.criteria.outcome == "failed"
-    for radius in (profile.min_turn_radius_m, 1.5 * profile.min_turn_radius_m):
-        route = route_poses(sc.mission.waypoints, radius, 0.1)
-        worst = min(sim.world.clearance(collision.place_footprint(corners, x, y, psi)) for x, y, psi in route)
-        if blocked:
-            assert worst == 0.0, f"{name} should block its route, clearance {worst:.2f} m"
-        else:
-            assert worst >= need, f"{name}: {worst:.2f} m at fillet radius {radius:.2f} m"
+    blocked = (sc.criteria is not None and sc.criteria.outcome == "failed") or name in ROUTED_INTO_A_WALL
+    # The routes the `waypoints` strategy draws as given; the other strategies see the world and plan round
+    # it (the planner checks their paths against it; tests/unit/test_new_scenarios.py plans them).
+    lines = [t.waypoints for t in sc.mission.task_list() if t.kind == "route" and t.strategy in ("", "waypoints")]
+    if not lines:
+        pytest.skip("no waypoints route: every task is planned by a strategy that sees the world")
+    for waypoints in lines:
+        for radius in (profile.min_turn_radius_m, 1.5 * profile.min_turn_radius_m):
+            route = route_poses(waypoints, radius, 0.1)
+            worst = min(sim.world.clearance(collision.place_footprint(corners, x, y, psi)) for x, y, psi in route)
+            if blocked:
+                assert worst == 0.0, f"{name} should block its route, clearance {worst:.2f} m"
+            else:
+                assert worst >= need, f"{name}: {worst:.2f} m at fillet radius {radius:.2f} m"
 
 
 def test_scenario_specifics():
