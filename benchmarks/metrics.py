@@ -103,7 +103,7 @@ def steer_reversals(delta: np.ndarray, deadband: float = STEER_DEADBAND_RAD) -> 
 
 
 def measure(trace: RunTrace, scenario: Scenario) -> RunMetrics:
-    ctx = load_params(scenario.vehicle_profile(), scenario.mission.context).context
+    ctx = load_params(scenario.vehicle_profile(), scenario.mission.final_context()).context
     x, y = np.asarray(trace.x), np.asarray(trace.y)
     ex, ey, ev = np.asarray(trace.est_x), np.asarray(trace.est_y), np.asarray(trace.est_v)
     if not x.size == ex.size == ey.size == ev.size:

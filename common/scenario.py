@@ -15,6 +15,7 @@ from msgspec import Meta
 
 from common.config import ConfigError, load_toml, named_files, resolve_named
 from common.lane_graph import RouteGraph
+from common.schemas import TASK_DEFAULTS
 from common.vehicle import VehicleProfile, load_vehicle
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -66,9 +67,6 @@ class Start(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     y: float
     psi: float
     v: float = 0.0
-
-
-TASK_KINDS = ("goto", "route", "cover", "park", "wait")
 
 
 class Task(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -129,6 +127,13 @@ class Mission(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
         if self.tasks:
             return list(self.tasks)
         return [Task(kind="route", waypoints=self.waypoints, directions=self.directions, strategy=self.strategy)]
+
+    def final_context(self) -> str:
+        """The mission context of the last task that drives (what the vehicle arrives in)."""
+        for t in reversed(self.task_list()):
+            if t.kind != "wait":
+                return t.context or TASK_DEFAULTS[t.kind][1] or self.context
+        return self.context
 
     def goal(self) -> list[float] | None:
         """The last waypoint the mission drives to (None: only waits)."""

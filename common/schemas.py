@@ -296,9 +296,44 @@ class PlannerCommand(msgspec.Struct, frozen=True):
     mission_id: str = ""
 
 
+TASK_KINDS = ("goto", "route", "cover", "park", "wait")
+# What a task that names no strategy / context gets (context None: the mission request's `context`).
+TASK_DEFAULTS: dict[str, tuple[str, str | None]] = {
+    "goto": ("auto", "precision_arrival"),
+    "route": ("waypoints", None),
+    "cover": ("coverage", None),
+    "park": ("hybrid_astar", "reverse_docking"),
+    "wait": ("", None),
+}
+
+
+class MissionTask(msgspec.Struct, frozen=True):
+    """One task of a mission (docs/wire-rules.md, "Missions and tasks").
+
+    `waypoints`: the goal pose (goto, park: one, park with a heading), the
+    route (route), the field's boundary ring (cover), none (wait).
+    `strategy` / `context` "": the kind's default (TASK_DEFAULTS).
+    """
+
+    kind: Literal["goto", "route", "cover", "park", "wait"]
+    waypoints: list[Pose2D] = []
+    directions: list[int] = []  # per waypoint (+1/-1): the direction of the leg ending there
+    context: str = ""
+    strategy: str = ""
+    implement_width_m: float | None = None  # cover
+    headland_m: float | None = None  # cover
+    duration_s: float = 0.0  # wait: how long the vehicle stands
+    name: str = ""
+
+
 class MissionRequest(msgspec.Struct, frozen=True):
     """Body of the mission manager's `command` query (the mission manager
-    answers a start it cannot take with `ok=False` and the reason)."""
+    answers a start it cannot take with `ok=False` and the reason).
+
+    A mission is `tasks`, in order; a request with `waypoints` and no tasks is
+    one `route` task (`waypoints`, `directions`, `strategy`). `context` is the
+    context of every task that names none.
+    """
 
     action: Literal["load", "start", "pause", "resume", "abort", "status"]  # start without waypoints: the loaded one
     mission_id: str = ""
@@ -306,6 +341,7 @@ class MissionRequest(msgspec.Struct, frozen=True):
     directions: list[int] = []
     context: str = "open_area_following"
     strategy: str = "waypoints"
+    tasks: list[MissionTask] = []
 
 
 class MissionReply(msgspec.Struct, frozen=True):
@@ -315,12 +351,19 @@ class MissionReply(msgspec.Struct, frozen=True):
 
 
 class MissionState(msgspec.Struct, frozen=True):
+    """The mission manager's state (services/mission_manager/README.md, "Transitions")."""
+
     header: Header
-    state: str  # top-level: IDLE, PLANNING, EXECUTING, PAUSED, COMPLETED, FAILED, EMERGENCY_STOP
-    substate: str = ""
+    state: str  # top level: IDLE, ACTIVE, PAUSED, EMERGENCY_STOP, COMPLETED, FAILED
+    substate: str = ""  # inside ACTIVE: PLANNING, EXECUTING/FORWARD, EXECUTING/REVERSING, EXECUTING/STANDING, RECOVERING
     mission_id: str = ""
-    reason: str = ""
+    reason: str = ""  # the cause of the last transition, or the planner's hold
     progress: Unit = 0.0
+    task_index: int = -1  # the task in progress (-1: none)
+    task_count: int = 0
+    task_kind: str = ""
+    transition: str = ""  # the name of the last transition (its row in the table)
+    hold: str = ""  # the planner's reason for holding the vehicle ("" while it optimizes)
 
     def __post_init__(self) -> None:
         _finite(self, "progress")

@@ -28,7 +28,8 @@ from common import keys, logs
 from common.bus import Bus, BusConfig, RequestError
 from common.config import ConfigError, load_toml
 from common.scenario import Mission
-from common.schemas import MissionReply, MissionRequest, MissionState, Pose2D
+from services.mission_manager.node import mission_request
+from common.schemas import MissionReply, MissionRequest, MissionState
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 ACTIONS = ("load", "start", "pause", "resume", "abort", "status", "watch")
@@ -60,15 +61,7 @@ def parser() -> argparse.ArgumentParser:
 def request_from_file(action: str, path: Path, mission_id: str) -> MissionRequest:
     """The load/start request for FILE's [mission] table; ConfigError names the file and the field."""
     spec = load_toml(path, MissionFile)
-    m = spec.mission
-    return MissionRequest(
-        action=action,
-        mission_id=mission_id or spec.name or path.stem,
-        waypoints=[Pose2D(x=w[0], y=w[1], psi=w[2] if len(w) == 3 else None) for w in m.waypoints],
-        directions=list(m.directions),
-        context=m.context,
-        strategy=m.strategy,
-    )
+    return mission_request(spec.mission, mission_id or spec.name or path.stem, action)
 
 
 def pick_vehicle(bus: Bus, wanted: str | None, timeout_s: float) -> str:
@@ -100,7 +93,9 @@ def latest_state(bus: Bus, vehicle: str, wait_s: float = STATE_WAIT_S) -> Missio
 def describe(state: MissionState) -> str:
     where = f"{state.state}/{state.substate}" if state.substate else state.state
     mission = state.mission_id or "-"
-    return f"{where}  mission {mission}  progress {100.0 * state.progress:.0f}%  last: {state.reason or '-'}"
+    task = f"  task {state.task_index + 1}/{state.task_count} {state.task_kind}" if state.task_index >= 0 else ""
+    last = f"{state.transition}: {state.reason}" if state.transition and state.reason else state.reason or "-"
+    return f"{where}  mission {mission}{task}  progress {100.0 * state.progress:.0f}%  last: {last}"
 
 
 def watch(bus: Bus, vehicle: str, count: int, out) -> int:

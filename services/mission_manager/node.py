@@ -14,11 +14,12 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 from common.clock import Stamper, now_ns
-from common.scenario import Scenario
+from common.scenario import Mission, Scenario
 from common.schemas import (
     MissionReply,
     MissionRequest,
     MissionState,
+    MissionTask,
     PlannerCommand,
     PlanReply,
     PlanRequest,
@@ -33,8 +34,10 @@ from services.mission_manager.core import (
     PlanResult,
     RequestPlan,
     StateChanged,
+    current_task,
     planner_command,
     step,
+    substate,
 )
 
 
@@ -48,24 +51,31 @@ class MissionOutput:
     reply: MissionReply | None = None  # the answer to a MissionRequest
 
 
-def scenario_mission(scenario: Scenario, mission_id: str = "") -> MissionRequest:
-    """The scenario's mission as a start request (mission id: the scenario's name unless given)."""
-    m = scenario.mission
-    return MissionRequest(
-        action="start",
-        mission_id=mission_id or scenario.name,
-        waypoints=[Pose2D(x=w[0], y=w[1], psi=w[2] if len(w) == 3 else None) for w in m.waypoints],
-        directions=list(m.directions),
-        context=m.context,
-        strategy=m.strategy,
-    )
+def scenario_mission(scenario: Scenario, mission_id: str = "", action: str = "start") -> MissionRequest:
+    """The scenario's mission as a start (or load) request (mission id: the scenario's name unless given)."""
+    return mission_request(scenario.mission, mission_id or scenario.name, action)
+
+
+def mission_request(mission: Mission, mission_id: str, action: str = "start") -> MissionRequest:
+    """A scenario or mission file's `[mission]` table as a request: its tasks (a plain route is one)."""
+    tasks = [
+        MissionTask(kind=t.kind, waypoints=[_pose(w) for w in t.waypoints], directions=list(t.directions),
+                    context=t.context, strategy=t.strategy, implement_width_m=t.implement_width_m,
+                    headland_m=t.headland_m, duration_s=t.duration_s, name=t.name)
+        for t in mission.task_list()
+    ]
+    return MissionRequest(action=action, mission_id=mission_id, context=mission.context, tasks=tasks)
+
+
+def _pose(w: list[float]) -> Pose2D:
+    return Pose2D(x=w[0], y=w[1], psi=w[2] if len(w) == 3 else None)
 
 
 def plan_request(vehicle: str, job: RequestPlan, state: VehicleState) -> PlanRequest:
     """The global planner query for a RequestPlan, starting from the latest localization."""
     return PlanRequest(vehicle=vehicle, route_id=job.route_id, start=Pose2D(x=state.x, y=state.y, psi=state.psi),
                        waypoints=list(job.waypoints), strategy=job.strategy, directions=list(job.directions),
-                       avoid=list(job.avoid))
+                       avoid=list(job.avoid), implement_width_m=job.implement_width_m, headland_m=job.headland_m)
 
 
 def plan_result(job: RequestPlan, reply: PlanReply | None, error: str = "") -> PlanResult:
@@ -111,6 +121,9 @@ class MissionNode:
 
     def state_msg(self) -> MissionState:
         fsm = self.fsm
-        return MissionState(header=self.stamp_state.header(), state=fsm.state, substate=fsm.substate,
+        task = current_task(fsm)
+        return MissionState(header=self.stamp_state.header(), state=fsm.state, substate=substate(fsm),
                             mission_id=fsm.mission.mission_id if fsm.mission else "", reason=fsm.reason,
-                            progress=fsm.progress)
+                            progress=fsm.progress, task_index=fsm.task_index,
+                            task_count=len(fsm.mission.tasks) if fsm.mission else 0,
+                            task_kind=task.kind if task else "", transition=fsm.transition, hold=fsm.hold)

@@ -96,13 +96,8 @@ class VehicleMission:
         with self._lock:  # publishing under the lock: on-change and heartbeat messages never interleave
             out = self.node.handle(event, time.monotonic())
             for c in out.changes:
-                self.log.info(
-                    "state_changed",
-                    from_state=f"{c.from_state}/{c.from_substate}".rstrip("/"),
-                    to_state=f"{c.to_state}/{c.to_substate}".rstrip("/"),
-                    reason=c.reason,
-                    mission_id=c.mission_id,
-                )
+                self.log.info("state_changed", from_state=c.from_state, to_state=c.to_state,
+                              transition=c.transition, reason=c.reason, mission_id=c.mission_id, task=c.task_index)
             self._publish(out.messages)
             for job in out.plans:
                 self._plans.put(job)

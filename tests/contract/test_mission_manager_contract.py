@@ -104,6 +104,7 @@ class FakePeers:
                 n_feasible=1,
                 completion=Completion(c, c, 0.0, c, c, c, c, c, False, completed),
                 progress=0.96 if completed else 0.3,
+                route_id=self.commands.items[-1].route_id if self.commands.items else "",  # the route it drives
             )
         )
 
@@ -140,12 +141,16 @@ def system(tmp_path_factory):
             peers.close()
 
 
+def executing(m: MissionState) -> bool:
+    return m.state == "ACTIVE" and m.substate.startswith("EXECUTING")
+
+
 def start_and_execute(peers: FakePeers) -> PlannerCommand:
     peers.command(MissionRequest(action="abort"))
     states, commands = peers.states.mark(), peers.commands.mark()
     reply = peers.command(START)
     assert reply.ok, reply
-    peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
+    peers.states.wait_for(executing, states)
     return peers.commands.wait_for(lambda c: c.active, commands)
 
 
@@ -155,11 +160,12 @@ def test_start_plans_a_route_and_activates_the_planner(system):
     states = peers.states.mark()
     requests = len(peers.plan_requests)
     reply = peers.command(MissionRequest(action="start", mission_id="c1", waypoints=[Pose2D(x=2.0, y=0.0)], context="precision_arrival"))
-    assert reply == MissionReply(ok=True, state="PLANNING", reason="planning")
-    executing = peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
-    assert executing.substate == "FOLLOWING" and executing.mission_id == "c1"
-    order = [m.state for m in peers.states.items[states:]]
-    assert order.index("PLANNING") < order.index("EXECUTING")
+    assert reply == MissionReply(ok=True, state="ACTIVE", reason="planning")
+    running = peers.states.wait_for(executing, states)
+    assert running.substate == "EXECUTING/FORWARD" and running.mission_id == "c1"
+    assert (running.task_index, running.task_count, running.task_kind, running.transition) == (0, 1, "route", "planned")
+    order = [m.substate for m in peers.states.items[states:]]
+    assert order.index("PLANNING") < order.index("EXECUTING/FORWARD")
     command = peers.commands.wait_for(lambda c: c.active)
     assert (command.context, command.mission_id) == ("precision_arrival", "c1")
     plan = peers.plan_requests[requests]
@@ -171,7 +177,7 @@ def test_a_second_start_while_executing_is_rejected(system):
     peers, _, _ = system
     start_and_execute(peers)
     reply = peers.command(MissionRequest(action="start", mission_id="c2", waypoints=[Pose2D(x=1.0, y=0.0)]))
-    assert not reply.ok and reply.state == "EXECUTING" and "abort it first" in reply.reason
+    assert not reply.ok and reply.state == "ACTIVE" and "abort it first" in reply.reason
 
 
 def test_completion_status_completes_and_deactivates_the_planner(system):
@@ -193,7 +199,7 @@ def test_ebrake_rising_edge_enters_emergency_stop_and_keeps_the_planner_active(s
     assert "pedestrian" in stop.reason
     assert peers.commands.wait_for(lambda c: True, commands).active  # the 2 Hz heartbeat still says active
     peers.ebrake(False)
-    peers.states.wait_for(lambda m: m.state == "EXECUTING", states)
+    peers.states.wait_for(executing, states)
 
 
 @pytest.mark.parametrize("payload", [b"{not json", msgspec.json.encode({"action": "fly"})])
@@ -217,8 +223,8 @@ def test_a_malformed_status_is_dropped_with_a_log_line(system):
         assert time.monotonic() < deadline, "no message_dropped log line"
         time.sleep(0.1)
     assert proc.poll() is None
-    assert peers.command(MissionRequest(action="status")).state == "EXECUTING"
-    assert all(m.state == "EXECUTING" for m in peers.states.items[states:])
+    assert peers.command(MissionRequest(action="status")).state == "ACTIVE"
+    assert all(executing(m) for m in peers.states.items[states:])
 
 
 
@@ -243,8 +249,8 @@ def test_inconsistent_inputs_are_dropped_with_a_log_line_and_the_mission_goes_on
     for key, cases in bad.items():
         wait_dropped(log_path, key, cases, proc, timeout_s=WAIT_S)
     assert proc.poll() is None
-    assert peers.command(MissionRequest(action="status")).state == "EXECUTING"
-    assert all(m.state == "EXECUTING" for m in peers.states.items[states:])
+    assert peers.command(MissionRequest(action="status")).state == "ACTIVE"
+    assert all(executing(m) for m in peers.states.items[states:])
     peers.status(completed=True)  # a good status is still heard
     peers.states.wait_for(lambda m: m.state == "COMPLETED", states)
 
@@ -273,8 +279,8 @@ def test_autostart_starts_the_scenario_mission_and_fleet_mode_serves_each_vehicl
     proc = start_service(port, log_path, "--vehicle", "v2", "--scenario", str(scenario), "--autostart")
     try:
         wait_alive(peers, proc, log_path, "v2")
-        executing = peers.states.wait_for(lambda m: m.state == "EXECUTING")
-        assert executing.mission_id == "contract_yard"
+        running = peers.states.wait_for(executing)
+        assert running.mission_id == "contract_yard"
         assert peers.plan_requests[0].waypoints == [Pose2D(x=2.0, y=0.0), Pose2D(x=3.0, y=1.0, psi=1.57)]
         assert peers.commands.wait_for(lambda c: c.active).context == "precision_arrival"
         # v2 has no state and no global planner: its FSM waits in IDLE and still answers.

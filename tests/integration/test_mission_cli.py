@@ -45,9 +45,10 @@ def test_load_start_pause_resume_abort_and_status(live):
     assert code == 0 and text.startswith(f"{V}  ok: loaded mission warehouse_aisle"), text
     code, text = cli(ep, "start")
     assert code == 0 and "ok: planning" in text, text
-    peers.states.wait_for(lambda m: m.state == "EXECUTING")
+    peers.states.wait_for(lambda m: m.substate.startswith("EXECUTING"))
     code, text = cli(ep, "status")
-    assert code == 0 and text.startswith(f"{V}  EXECUTING") and "mission warehouse_aisle" in text, text
+    assert code == 0 and text.startswith(f"{V}  ACTIVE/EXECUTING/FORWARD") and "mission warehouse_aisle" in text, text
+    assert "task 1/1 route" in text and "last: planned: route" in text, text
     assert cli(ep, "pause")[0] == 0
     peers.states.wait_for(lambda m: m.state == "PAUSED")
     code, text = cli(ep, "resume", "--vehicle", V)
@@ -78,7 +79,8 @@ def test_watch_prints_the_state_as_it_changes(live):
     t.join(timeout=30.0)
     lines = out.getvalue().strip().splitlines()
     assert result == [0] and len(lines) == 3, lines
-    assert "IDLE" in lines[0] and "PLANNING  mission w1" in lines[1] and "EXECUTING/FOLLOWING" in lines[2], lines
+    assert "IDLE" in lines[0] and "ACTIVE/PLANNING  mission w1" in lines[1], lines
+    assert "ACTIVE/EXECUTING/FORWARD" in lines[2], lines
     cli(ep, "abort")
 
 

@@ -1,4 +1,8 @@
-"""Mission FSM (services/mission_manager/core): every transition, with explicit events and times."""
+"""Mission FSM (services/mission_manager/core): every row of the transition table, with explicit events and times.
+
+Each test names the rows it takes (`@takes`); `test_every_row_of_the_table_is_taken_by_a_test` fails when a
+row has none, and `took` checks that the row really was the transition made.
+"""
 
 from __future__ import annotations
 
@@ -16,21 +20,19 @@ from common.schemas import (
     Header,
     MissionReply,
     MissionRequest,
+    MissionTask,
     PlannerStatus,
     Pose2D,
     Region,
 )
 from services.mission_manager.core import (
+    ACTIVE,
     COMPLETED,
     EMERGENCY_STOP,
-    EXECUTING,
     FAILED,
-    FOLLOWING,
     IDLE,
     PAUSED,
-    PLANNING,
-    RECOVERING,
-    WAITING_CLEAR,
+    TABLE,
     CommandPlanner,
     MissionFsm,
     MissionParams,
@@ -40,12 +42,33 @@ from services.mission_manager.core import (
     StateChanged,
     Tick,
     planner_command,
+    state_path,
     step,
 )
 from services.mission_manager.core.route import remaining, waypoint_indices
 
 HEADER = Header(vehicle="v1", seq=0, stamp_ns=0)
 WAYPOINTS = [Pose2D(x=5.0, y=0.0), Pose2D(x=10.0, y=0.0), Pose2D(x=15.0, y=0.0)]
+PLAN = "ACTIVE/PLANNING"
+FWD = "ACTIVE/EXECUTING/FORWARD"
+REV = "ACTIVE/EXECUTING/REVERSING"
+STAND = "ACTIVE/EXECUTING/STANDING"
+REC = "ACTIVE/RECOVERING"
+
+_TAKEN: set[str] = set()
+
+
+def takes(*rows: str):
+    """Mark a test as the one that takes these rows of the table (and check they exist)."""
+    for r in rows:
+        assert r in TABLE, f"no row {r!r} in the transition table"
+    _TAKEN.update(rows)
+    return lambda fn: fn
+
+
+def took(actions) -> list[str]:
+    """The rows taken, in order, by the StateChanged actions."""
+    return [a.transition for a in actions if isinstance(a, StateChanged) and a.transition]
 
 
 # --- builders ---------------------------------------------------------------
@@ -57,54 +80,25 @@ def start_request(**kw) -> MissionRequest:
     return MissionRequest(**fields)
 
 
-def line_path(x0: float, x1: float, step_m: float = 1.0) -> GlobalPath:
+def line_path(x0: float, x1: float, step_m: float = 1.0, direction: int = 1) -> GlobalPath:
     """A straight path along y = 0 from x0 to x1 (inclusive), one point per `step_m`."""
     n = int(round((x1 - x0) / step_m)) + 1
     xs = [x0 + i * step_m for i in range(n)]
-    return GlobalPath(
-        header=HEADER,
-        route_id="",
-        revision=0,
-        x=xs,
-        y=[0.0] * n,
-        psi=[0.0] * n,
-        v_max=[1.0] * n,
-        kappa=[0.0] * n,
-        direction=[1] * n,
-        segment_id=[0] * n,
-    )
+    return GlobalPath(header=HEADER, route_id="", revision=0, x=xs, y=[0.0] * n, psi=[0.0] * n, v_max=[1.0] * n,
+                      kappa=[0.0] * n, direction=[direction] * n, segment_id=[0] * n)
 
 
 def completion(done: bool) -> Completion:
     s = 1.0 if done else 0.0
-    return Completion(
-        score=s,
-        rule_stopped_near=s,
-        rule_passed_goal=0.0,
-        rule_very_near=s,
-        near_goal=s,
-        very_near_goal=s,
-        stopped=s,
-        high_progress=s,
-        passed_goal=False,
-        completed=done,
-    )
+    return Completion(score=s, rule_stopped_near=s, rule_passed_goal=0.0, rule_very_near=s, near_goal=s,
+                      very_near_goal=s, stopped=s, high_progress=s, passed_goal=False, completed=done)
 
 
-def status(reason: str = "", *, active: bool = True, done: bool = False, progress: float = 0.0, pointer: int = 0):
-    return PlannerStatus(
-        header=HEADER,
-        cycle_time_ns=0,
-        active=active,
-        reason=reason,
-        source="optimizer",
-        stage_ns=[0] * 7,
-        chosen=0,
-        n_feasible=0 if reason else 10,
-        completion=completion(done),
-        progress=progress,
-        pointer=pointer,
-    )
+def status(reason: str = "", *, active: bool = True, done: bool = False, progress: float = 0.0, pointer: int = 0,
+           route: str = "m1-r1", direction: int = 1):
+    return PlannerStatus(header=HEADER, cycle_time_ns=0, active=active, reason=reason, source="optimizer",
+                         stage_ns=[0] * 7, chosen=0, n_feasible=0 if reason else 10, completion=completion(done),
+                         progress=progress, pointer=pointer, route_id=route, direction=direction)
 
 
 def ebrake(active: bool, reason: str = "pedestrian") -> EmergencyBrake:
@@ -112,13 +106,13 @@ def ebrake(active: bool, reason: str = "pedestrian") -> EmergencyBrake:
 
 
 def play(events, fsm: MissionFsm | None = None, params: MissionParams = MissionParams()):
-    """Step through (t, event) pairs; return the final state, every action, and (state, substate) after each."""
+    """Step through (t, event) pairs; return the final state, every action, and the state path after each."""
     fsm = fsm or MissionFsm()
     actions, trace = [], []
     for t, event in events:
         fsm, out = step(fsm, event, t, params)
         actions.extend(out)
-        trace.append((fsm.state, fsm.substate))
+        trace.append(state_path(fsm))
     return fsm, actions, trace
 
 
@@ -128,38 +122,49 @@ def of(kind, actions):
 
 def executing(t: float = 0.0, params: MissionParams = MissionParams(), **start) -> MissionFsm:
     """A mission m1 that was started and planned at time t (route m1-r1 along x = 0..15)."""
-    fsm, _, _ = play([(t, start_request(**start)), (t, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))], params=params)
-    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    fsm, _, _ = play([(t, start_request(**start)), (t, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))],
+                     params=params)
+    assert state_path(fsm) == FWD
     return fsm
+
+
+def ok(route_id: str, x0: float = 0.0, x1: float = 15.0, direction: int = 1) -> PlanResult:
+    return PlanResult(route_id, ok=True, path=line_path(x0, x1, direction=direction))
 
 
 # --- start, planning --------------------------------------------------------
 
 
+@takes("start")
 def test_start_from_idle_requests_a_plan_and_keeps_the_planner_inactive():
     fsm, actions = step(MissionFsm(), start_request(context="precision_arrival"), 0.0)
-    assert fsm.state == PLANNING
-    assert of(RequestPlan, actions) == [
-        RequestPlan("m1-r1", "m1", tuple(WAYPOINTS), (1, 1, -1), "waypoints")
-    ]
+    assert state_path(fsm) == PLAN and took(actions) == ["start"]
+    assert of(RequestPlan, actions) == [RequestPlan("m1-r1", "m1", tuple(WAYPOINTS), (1, 1, -1), "waypoints")]
     assert of(CommandPlanner, actions) == [CommandPlanner(False, "precision_arrival", "", "m1")]
-    assert of(StateChanged, actions)[0].to_state == PLANNING
-    assert actions[-1] == MissionReply(ok=True, state=PLANNING, reason="planning")
+    assert of(StateChanged, actions)[0].to_state == PLAN and of(StateChanged, actions)[0].task_index == 0
+    assert actions[-1] == MissionReply(ok=True, state=ACTIVE, reason="planning")
 
 
+@takes("planned")
 def test_plan_ok_executes_with_the_planner_active_on_the_route_and_context():
     fsm, _ = step(MissionFsm(), start_request(context="reverse_docking"), 0.0)
-    fsm, actions = step(fsm, PlanResult("m1-r1", ok=True, path=line_path(0, 15)), 0.5)
-    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    fsm, actions = step(fsm, ok("m1-r1"), 0.5)
+    assert state_path(fsm) == FWD and took(actions) == ["planned"]
     assert of(CommandPlanner, actions) == [CommandPlanner(True, "reverse_docking", "m1-r1", "m1")]
     assert fsm.route.indices == (5, 10, 15)
     assert fsm.entered_s == 0.5
 
 
+def test_a_route_that_begins_reversing_executes_reversing():
+    fsm, _, trace = play([(0.0, start_request()), (0.5, ok("m1-r1", direction=-1))])
+    assert trace == [PLAN, REV]
+
+
+@takes("plan_failed")
 def test_plan_failure_fails_with_the_planners_reason():
     fsm, _ = step(MissionFsm(), start_request(), 0.0)
     fsm, actions = step(fsm, PlanResult("m1-r1", ok=False, reason="waypoint 2 inside an obstacle"), 0.3)
-    assert fsm.state == FAILED
+    assert fsm.state == FAILED and took(actions) == ["plan_failed"]
     assert "waypoint 2 inside an obstacle" in fsm.reason
     assert not planner_command(fsm).active
     assert of(StateChanged, actions)[0].reason == fsm.reason
@@ -173,16 +178,22 @@ def test_plan_ok_without_a_path_fails():
 
 def test_a_plan_result_for_another_route_is_ignored():
     fsm, _ = step(MissionFsm(), start_request(), 0.0)
-    after, actions = step(fsm, PlanResult("old-r9", ok=True, path=line_path(0, 15)), 0.3)
+    after, actions = step(fsm, ok("old-r9"), 0.3)
     assert after == fsm and actions == []
 
 
+@takes("plan_timeout")
 def test_unanswered_plan_fails_after_plan_timeout():
     fsm, _ = step(MissionFsm(), start_request(), 0.0)
     fsm, _ = step(fsm, Tick(), 5.0)
-    assert fsm.state == PLANNING  # 5.0 s is not > plan_timeout_s = 5 s
-    fsm, _ = step(fsm, Tick(), 5.01)
-    assert fsm.state == FAILED and "unanswered" in fsm.reason
+    assert state_path(fsm) == PLAN  # 5.0 s is not > plan_timeout_s = 5 s
+    fsm, actions = step(fsm, Tick(), 5.01)
+    assert fsm.state == FAILED and "unanswered" in fsm.reason and took(actions) == ["plan_timeout"]
+
+
+def test_an_unanswered_replan_also_times_out():
+    fsm, actions, trace = play([(1.0, status("no_feasible_trajectory")), (4.5, Tick()), (9.6, Tick())], executing())
+    assert trace[-2:] == [REC, FAILED] and took(actions)[-1] == "plan_timeout"
 
 
 @pytest.mark.parametrize(
@@ -192,6 +203,21 @@ def test_unanswered_plan_fails_after_plan_timeout():
         (start_request(directions=[1]), "directions has 1 entries"),
         (start_request(directions=[1, 0, 1]), "+1 or -1"),
         (start_request(context="parking_lot"), "unknown context 'parking_lot'"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="park", waypoints=[Pose2D(1.0, 2.0)])]),
+         "tasks[0] (park): the goal needs a heading"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="goto", waypoints=WAYPOINTS)]),
+         "tasks[0] (goto): one goal pose, got 3"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="cover", waypoints=WAYPOINTS)]),
+         "tasks[0] (cover): implement_width_m must be > 0"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="wait", duration_s=-1.0)]),
+         "tasks[0] (wait): duration_s -1.0 must be in [0, 3600]"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="wait", waypoints=WAYPOINTS)]),
+         "a wait task has no waypoints"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="route", waypoints=[Pose2D(float("nan"), 0.0)])]),
+         "waypoints must be finite"),
+        (MissionRequest(action="start", tasks=[MissionTask(kind="route", waypoints=WAYPOINTS, context="moon")]),
+         "tasks[0] (route): unknown context 'moon'"),
+        (MissionRequest(action="start", waypoints=WAYPOINTS, tasks=[MissionTask(kind="wait")]), "not both"),
     ],
 )
 def test_bad_start_requests_are_rejected_in_idle(request_, reason_part):
@@ -204,9 +230,9 @@ def test_bad_start_requests_are_rejected_in_idle(request_, reason_part):
 def test_load_keeps_a_mission_that_a_start_without_waypoints_starts():
     fsm, actions = step(MissionFsm(), start_request(action="load", mission_id="op1"), 0.0)
     assert fsm.state == IDLE and fsm.loaded.mission_id == "op1"
-    assert actions == [MissionReply(ok=True, state=IDLE, reason="loaded mission op1: 3 waypoints, open_area_following")]
+    assert actions == [MissionReply(ok=True, state=IDLE, reason="loaded mission op1: 1 tasks (route)")]
     fsm, actions = step(fsm, MissionRequest(action="start"), 1.0)
-    assert fsm.state == PLANNING and fsm.mission.mission_id == "op1"
+    assert state_path(fsm) == PLAN and fsm.mission.mission_id == "op1"
     assert of(RequestPlan, actions) == [RequestPlan("op1-r1", "op1", tuple(WAYPOINTS), (1, 1, -1), "waypoints")]
 
 
@@ -220,17 +246,17 @@ def test_a_start_with_waypoints_wins_over_the_loaded_mission_and_a_bad_load_is_r
     assert not actions[0].ok and actions[0].reason.startswith("load needs at least one waypoint")
 
 
-def test_start_while_executing_is_rejected_and_changes_nothing():
+def test_start_while_active_is_rejected_and_changes_nothing():
     fsm = executing()
     after, actions = step(fsm, start_request(mission_id="m2"), 1.0)
     assert after == fsm
-    assert actions == [MissionReply(ok=False, state=EXECUTING, reason="mission m1 is EXECUTING; abort it first")]
+    assert actions == [MissionReply(ok=False, state=ACTIVE, reason="mission m1 is ACTIVE; abort it first")]
 
 
 def test_start_after_completion_starts_a_new_mission_with_a_generated_id():
     fsm, _, _ = play([(1.0, status(done=True))], executing())
     fsm, actions = step(fsm, start_request(mission_id=""), 2.0)
-    assert fsm.state == PLANNING and fsm.mission.mission_id == "mission-2"
+    assert state_path(fsm) == PLAN and fsm.mission.mission_id == "mission-2" and took(actions) == ["start"]
     assert of(RequestPlan, actions)[0].route_id == "mission-2-r2"  # route ids never repeat
     assert fsm.progress == 0.0 and fsm.replans == 0
 
@@ -238,7 +264,98 @@ def test_start_after_completion_starts_a_new_mission_with_a_generated_id():
 def test_status_request_reports_without_changing_anything():
     fsm = executing()
     after, actions = step(fsm, MissionRequest(action="status"), 1.0)
-    assert after == fsm and actions == [MissionReply(ok=True, state=EXECUTING, reason=fsm.reason)]
+    assert after == fsm and actions == [MissionReply(ok=True, state=ACTIVE, reason=fsm.reason)]
+
+
+# --- tasks ------------------------------------------------------------------
+
+TASKS = [
+    MissionTask(kind="goto", waypoints=[Pose2D(10.0, 0.0, 0.0)], name="to-dock"),
+    MissionTask(kind="wait", duration_s=5.0),
+    MissionTask(kind="park", waypoints=[Pose2D(20.0, 3.0, 1.57)]),
+    MissionTask(kind="cover", waypoints=[Pose2D(0.0, 0.0), Pose2D(30.0, 0.0), Pose2D(30.0, 20.0)],
+                implement_width_m=3.0, headland_m=6.0),
+]
+
+
+@takes("task_done", "task_done_waiting", "mission_done")
+def test_a_mission_runs_its_tasks_in_order_with_each_kinds_strategy_and_context():
+    start = MissionRequest(action="start", mission_id="t", tasks=TASKS)
+    events = [
+        (0.0, start), (0.1, ok("t-r1", 0, 10)),
+        (5.0, status(done=True, route="t-r1")),  # goto done -> the wait
+        (7.0, Tick()), (10.0, Tick()),  # 5 s standing
+        (10.1, ok("t-r2", 10, 20)),
+        (20.0, status(done=True, route="t-r2")),
+        (20.1, ok("t-r3", 0, 30)),
+        (60.0, status(done=True, route="t-r3")),
+    ]
+    fsm, actions, trace = play(events)
+    assert trace == [PLAN, FWD, STAND, STAND, PLAN, FWD, PLAN, FWD, COMPLETED]
+    assert took(actions) == ["start", "planned", "task_done_waiting", "task_done", "planned", "task_done", "planned",
+                             "mission_done"]
+    plans = of(RequestPlan, actions)
+    assert [(p.strategy, p.waypoints) for p in plans] == [
+        ("auto", (Pose2D(10.0, 0.0, 0.0),)), ("hybrid_astar", (Pose2D(20.0, 3.0, 1.57),)),
+        ("coverage", tuple(TASKS[3].waypoints))]
+    assert (plans[2].implement_width_m, plans[2].headland_m) == (3.0, 6.0)
+    contexts = [c.context for c in of(CommandPlanner, actions) if c.active]
+    assert contexts == ["precision_arrival", "reverse_docking", "open_area_following"]
+    # The wait stands with the planner inactive (it holds the vehicle at rest).
+    assert [c.active for c in of(CommandPlanner, actions)][:3] == [False, True, False]
+    assert fsm.progress == 1.0 and "task 4/4" in of(StateChanged, actions)[-3].reason
+
+
+def test_a_finished_routes_completion_still_in_flight_does_not_complete_the_next_task():
+    start = MissionRequest(action="start", mission_id="t", tasks=[TASKS[0], TASKS[2]])
+    fsm, _, trace = play([(0.0, start), (0.1, ok("t-r1", 0, 10)), (5.0, status(done=True, route="t-r1")),
+                          (5.1, ok("t-r2", 10, 20)), (5.2, status(done=True, route="t-r1"))])
+    assert trace[-1] == FWD and fsm.task_index == 1
+
+
+@takes("start_waiting")
+def test_a_mission_that_starts_with_a_wait_stands_then_completes():
+    start = MissionRequest(action="start", mission_id="w", tasks=[MissionTask(kind="wait", duration_s=2.0)])
+    fsm, actions, trace = play([(0.0, start), (1.0, Tick()), (2.0, Tick())])
+    assert trace == [STAND, STAND, COMPLETED] and took(actions) == ["start_waiting", "mission_done"]
+    assert of(RequestPlan, actions) == [] and not any(c.active for c in of(CommandPlanner, actions))
+
+
+def test_consecutive_waits_each_stand_their_own_time():
+    start = MissionRequest(action="start", tasks=[MissionTask(kind="wait", duration_s=2.0),
+                                                  MissionTask(kind="wait", duration_s=3.0)])
+    _, _, trace = play([(0.0, start), (2.0, Tick()), (4.9, Tick()), (5.0, Tick())])
+    assert trace == [STAND, STAND, STAND, COMPLETED]
+
+
+def test_a_waits_clock_stops_during_an_emergency_stop():
+    start = MissionRequest(action="start", tasks=[MissionTask(kind="wait", duration_s=4.0)])
+    _, actions, trace = play([(0.0, start), (1.0, ebrake(True)), (10.0, ebrake(False)), (12.9, Tick()), (13.0, Tick())])
+    assert trace == [STAND, EMERGENCY_STOP, STAND, STAND, COMPLETED]
+
+
+def test_progress_gives_each_task_an_equal_share():
+    start = MissionRequest(action="start", mission_id="t", tasks=TASKS[:2])
+    fsm, _, _ = play([(0.0, start), (0.1, ok("t-r1", 0, 10)), (1.0, status(progress=0.5, route="t-r1"))])
+    assert fsm.progress == pytest.approx(0.25)
+    fsm, _, _ = play([(5.0, status(done=True, route="t-r1")), (7.5, Tick())], fsm)
+    assert fsm.progress == pytest.approx(0.5 + 0.5 * 2.5 / 5.0)
+
+
+# --- direction ----------------------------------------------------------------
+
+
+@takes("reversing", "forward")
+def test_the_planners_direction_switches_execute_reversing_and_forward():
+    fsm, actions, trace = play([(1.0, status(direction=-1)), (2.0, status(direction=-1)), (3.0, status(direction=1))],
+                               executing())
+    assert trace == [REV, REV, FWD] and took(actions) == ["reversing", "forward"]
+    assert all(c.active for c in of(CommandPlanner, actions))
+
+
+def test_another_routes_direction_is_ignored():
+    _, _, trace = play([(1.0, status(direction=-1, route="m1-r0"))], executing())
+    assert trace == [FWD]
 
 
 # --- planner status: completion, progress -----------------------------------
@@ -274,46 +391,60 @@ def test_statuses_outside_execution_are_ignored():
     assert after == fsm and actions == []
 
 
+def test_a_planner_without_a_path_holds_and_stalls_the_mission():
+    fsm, _, trace = play([(1.0, status("no_path", route="")), (11.01, Tick())], executing())
+    assert trace == [FWD, FAILED] and fsm.reason == "no_path for > 10 s"
+
+
 # --- emergency brake --------------------------------------------------------
 
 
+@takes("emergency", "released")
 def test_ebrake_rising_stops_with_the_planner_still_active_and_falling_resumes():
     fsm = executing()
     fsm, actions = step(fsm, ebrake(True), 2.0)
     assert fsm.state == EMERGENCY_STOP and fsm.reason == "emergency brake: pedestrian"
+    assert took(actions) == ["emergency"]
     assert of(CommandPlanner, actions) == []  # unchanged: still active on m1-r1
     assert planner_command(fsm).active
     same, actions = step(fsm, ebrake(True), 2.1)  # the 10 Hz heartbeat is not an edge
     assert same == fsm and actions == []
     fsm, actions = step(fsm, ebrake(False), 3.0)
-    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert state_path(fsm) == FWD and took(actions) == ["released"]
     assert fsm.reason == "emergency brake released"
     assert of(StateChanged, actions)[0].from_state == EMERGENCY_STOP
 
 
+def test_a_reversing_vehicle_returns_to_reversing_after_the_brake():
+    _, _, trace = play([(1.0, status(direction=-1)), (2.0, ebrake(True)), (3.0, ebrake(False))], executing())
+    assert trace == [REV, EMERGENCY_STOP, REV]
+
+
+@takes("emergency_timeout")
 def test_emergency_stop_longer_than_the_timeout_fails():
-    fsm, _, trace = play([(1.0, ebrake(True)), (61.0, Tick()), (61.01, Tick())], executing())
-    assert trace == [(EMERGENCY_STOP, ""), (EMERGENCY_STOP, ""), (FAILED, "")]
+    fsm, actions, trace = play([(1.0, ebrake(True)), (61.0, Tick()), (61.01, Tick())], executing())
+    assert trace == [EMERGENCY_STOP, EMERGENCY_STOP, FAILED] and took(actions)[-1] == "emergency_timeout"
     assert fsm.reason == "emergency stop lasted > 60 s"
     assert not planner_command(fsm).active
 
 
 def test_completion_waits_for_the_ebrake_release():
-    fsm, _, trace = play([(1.0, ebrake(True)), (2.0, status(done=True)), (3.0, ebrake(False)), (3.1, status(done=True))], executing())
-    assert [s for s, _ in trace] == [EMERGENCY_STOP, EMERGENCY_STOP, EXECUTING, COMPLETED]
+    _, _, trace = play([(1.0, ebrake(True)), (2.0, status(done=True)), (3.0, ebrake(False)), (3.1, status(done=True))],
+                       executing())
+    assert trace == [EMERGENCY_STOP, EMERGENCY_STOP, FWD, COMPLETED]
 
 
+@takes("planned_in_emergency")
 def test_ebrake_during_planning_enters_emergency_stop_once_planned():
-    fsm, _, trace = play(
-        [(0.0, start_request()), (0.1, ebrake(True)), (0.2, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))]
-    )
-    assert trace == [(PLANNING, ""), (PLANNING, ""), (EMERGENCY_STOP, "")]
+    fsm, actions, trace = play([(0.0, start_request()), (0.1, ebrake(True)), (0.2, ok("m1-r1"))])
+    assert trace == [PLAN, PLAN, EMERGENCY_STOP] and took(actions)[-1] == "planned_in_emergency"
     assert planner_command(fsm).active
 
 
 # --- no feasible trajectory: wait, replan, fail -----------------------------
 
 
+@takes("replan", "replanned")
 def test_no_feasible_waits_then_replans_to_the_remaining_waypoints():
     fsm, actions, trace = play(
         [
@@ -323,46 +454,69 @@ def test_no_feasible_waits_then_replans_to_the_remaining_waypoints():
         ],
         executing(),
     )
-    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, WAITING_CLEAR), (EXECUTING, RECOVERING)]
+    assert trace == [FWD, FWD, REC] and took(actions) == ["replan"]
+    assert fsm.reason == "no_feasible_trajectory for > 3 s: replan 1/2"
     # pointer 7 is past waypoint 0 (index 5): replan to waypoints 1 and 2 with their directions
     # ... with the obstacle-aware strategy (replan_strategy "auto"), not the mission's own
     assert of(RequestPlan, actions) == [RequestPlan("m1-r2", "m1", tuple(WAYPOINTS[1:]), (1, -1), "auto")]
-    assert fsm.replans == 1 and fsm.reason == "no_feasible_trajectory for > 3 s: replan 1/2"
     assert planner_command(fsm) == CommandPlanner(True, "open_area_following", "m1-r1", "m1")  # keeps stopping safely
 
-    fsm, actions = step(fsm, PlanResult("m1-r2", ok=True, path=line_path(7, 15)), 4.5)
-    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    fsm, actions = step(fsm, ok("m1-r2", 7, 15), 4.5)
+    assert state_path(fsm) == FWD and took(actions) == ["replanned"]
     assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r2", "m1")]
     assert fsm.route.indices == (3, 8)
 
 
-def test_replan_strategy_empty_keeps_the_missions_own():
+def test_the_hold_shows_in_the_reason_and_in_the_state():
+    fsm, actions, _ = play([(1.0, status("no_feasible_trajectory"))], executing())
+    assert fsm.hold == "no_feasible_trajectory" and fsm.reason == "no_feasible_trajectory"
+    (change,) = of(StateChanged, actions)
+    assert change.transition == "" and change.from_state == change.to_state == FWD
+
+
+def test_replan_strategy_empty_keeps_the_tasks_own():
     params = MissionParams(replan_strategy="")
-    fsm, actions, _ = play([(1.0, status("no_feasible_trajectory", pointer=7)), (4.01, Tick())],
-                           executing(params=params), params)
+    _, actions, _ = play([(1.0, status("no_feasible_trajectory", pointer=7)), (4.01, Tick())],
+                         executing(params=params), params)
     assert of(RequestPlan, actions)[0].strategy == "waypoints"
 
 
+def test_a_cover_task_replans_the_whole_field_with_coverage():
+    task = TASKS[3]
+    fsm, actions, _ = play([(0.0, MissionRequest(action="start", mission_id="c", tasks=[task])),
+                            (0.1, ok("c-r1", 0, 30)), (1.0, status("blocked", pointer=12, route="c-r1")),
+                            (4.5, Tick())])
+    replan = of(RequestPlan, actions)[-1]
+    assert (replan.strategy, replan.waypoints, replan.implement_width_m) == ("coverage", tuple(task.waypoints), 3.0)
+
+
 def test_a_short_no_feasible_blip_clears_without_replanning():
-    fsm, actions, trace = play(
-        [(1.0, status("no_feasible_trajectory")), (3.5, status("")), (10.0, Tick())], executing()
-    )
-    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, FOLLOWING), (EXECUTING, FOLLOWING)]
-    assert fsm.reason == "cleared: no_feasible_trajectory"
+    fsm, actions, trace = play([(1.0, status("no_feasible_trajectory")), (3.5, status("")), (10.0, Tick())],
+                               executing())
+    assert trace == [FWD, FWD, FWD]
+    assert fsm.reason == "cleared: no_feasible_trajectory" and fsm.hold == ""
     assert of(RequestPlan, actions) == []
 
 
+@takes("replans_exhausted")
 def test_more_than_max_replans_fails():
-    fsm = executing()
     events = []
     for n, t in enumerate((1.0, 10.0), start=2):  # two replans, each answered
-        events += [(t, status("no_feasible_trajectory")), (t + 3.5, Tick()), (t + 4.0, PlanResult(f"m1-r{n}", ok=True, path=line_path(0, 15)))]
-    events += [(20.0, status("no_feasible_trajectory")), (23.0, Tick()), (23.5, Tick())]
-    fsm, actions, trace = play(events, fsm)
+        events += [(t, status("no_feasible_trajectory", route=f"m1-r{n - 1}")), (t + 3.5, Tick()), (t + 4.0, ok(f"m1-r{n}"))]
+    events += [(20.0, status("no_feasible_trajectory", route="m1-r3")), (23.0, Tick()), (23.5, Tick())]
+    fsm, actions, trace = play(events, executing())
     assert [a.route_id for a in of(RequestPlan, actions)] == ["m1-r2", "m1-r3"]
-    assert trace[-2] == (EXECUTING, WAITING_CLEAR)
-    assert fsm.state == FAILED
+    assert trace[-2] == FWD and fsm.state == FAILED and took(actions)[-1] == "replans_exhausted"
     assert fsm.reason == "no_feasible_trajectory for > 3 s after 2 replans"
+
+
+def test_replans_are_counted_per_task():
+    start = MissionRequest(action="start", mission_id="t", tasks=[TASKS[0], TASKS[2]])
+    params = MissionParams(max_replans=1)
+    fsm, _, _ = play([(0.0, start), (0.1, ok("t-r1", 0, 10)), (1.0, status("blocked", route="t-r1")),
+                      (4.5, Tick()), (5.0, ok("t-r2", 0, 10)), (6.0, status(done=True, route="t-r2")),
+                      (6.1, ok("t-r3", 10, 20)), (7.0, status("blocked", route="t-r3")), (10.5, Tick())], params=params)
+    assert state_path(fsm) == REC and fsm.replans == 1
 
 
 def test_max_replans_zero_fails_on_the_first_blocked_wait():
@@ -371,40 +525,33 @@ def test_max_replans_zero_fails_on_the_first_blocked_wait():
     assert fsm.state == FAILED
 
 
-def blocked_status(x: float, pointer: int = 6):
-    return msgspec.structs.replace(status("blocked", pointer=pointer),
+def blocked_status(x: float, pointer: int = 6, route: str = "m1-r1"):
+    return msgspec.structs.replace(status("blocked", pointer=pointer, route=route),
                                    blockage=Blockage(distance_m=0.5, x=x, y=0.0, radius_m=0.45))
 
 
+@takes("replan_failed")
 def test_blocked_waits_then_replans_round_the_blocked_region():
     fsm, actions, trace = play([(1.0, blocked_status(8.0)), (4.01, Tick())], executing())
-    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, RECOVERING)]
+    assert trace == [FWD, REC]
     (plan,) = of(RequestPlan, actions)
     assert plan.avoid == (Region(x=8.0, y=0.0, radius_m=0.45),)
     assert fsm.reason == "blocked for > 3 s: replan 1/2" and fsm.recovering_from == "blocked"
     # The replan is refused (the strategy cannot route round it): the mission fails, saying it was blocked.
-    fsm, _ = step(fsm, PlanResult("m1-r2", ok=False, reason="waypoints: the route passes through avoid[0]"), 4.5)
+    fsm, actions = step(fsm, PlanResult("m1-r2", ok=False, reason="waypoints: the route passes through avoid[0]"), 4.5)
     assert fsm.state == FAILED and fsm.reason.startswith("blocked: replan m1-r2 failed: waypoints: the route")
+    assert took(actions) == ["replan_failed"]
     assert planner_command(fsm).active is False  # the planner holds the vehicle at rest
 
 
 def test_blocked_regions_accumulate_and_the_replan_limit_fails_with_blocked():
-    fsm = executing()
-    events = [(1.0, blocked_status(8.0)), (4.5, Tick()), (5.0, PlanResult("m1-r2", ok=True, path=line_path(0, 15))),
-              (10.0, blocked_status(11.0)), (13.5, Tick()), (14.0, PlanResult("m1-r3", ok=True, path=line_path(0, 15))),
-              (20.0, blocked_status(11.0)), (23.5, Tick())]
-    fsm, actions, _ = play(events, fsm)
+    events = [(1.0, blocked_status(8.0)), (4.5, Tick()), (5.0, ok("m1-r2")),
+              (10.0, blocked_status(11.0, route="m1-r2")), (13.5, Tick()), (14.0, ok("m1-r3")),
+              (20.0, blocked_status(11.0, route="m1-r3")), (23.5, Tick())]
+    fsm, actions, _ = play(events, executing())
     assert [a.avoid for a in of(RequestPlan, actions)] == [
         (Region(8.0, 0.0, 0.45),), (Region(8.0, 0.0, 0.45), Region(11.0, 0.0, 0.45))]
     assert fsm.state == FAILED and fsm.reason == "blocked for > 3 s after 2 replans"
-
-
-def test_a_failed_replan_fails_the_mission():
-    fsm, _, _ = play(
-        [(1.0, status("no_feasible_trajectory")), (4.5, Tick()), (5.0, PlanResult("m1-r2", ok=False, reason="start pose in collision"))],
-        executing(),
-    )
-    assert fsm.state == FAILED and "start pose in collision" in fsm.reason
 
 
 def test_ebrake_abandons_a_replan_in_flight():
@@ -413,97 +560,122 @@ def test_ebrake_abandons_a_replan_in_flight():
             (1.0, status("no_feasible_trajectory")),
             (4.5, Tick()),
             (4.6, ebrake(True)),
-            (4.7, PlanResult("m1-r2", ok=True, path=line_path(0, 15))),  # too late: ignored
+            (4.7, ok("m1-r2")),  # too late: ignored
             (5.0, ebrake(False)),
         ],
         executing(),
     )
-    assert trace == [
-        (EXECUTING, WAITING_CLEAR),
-        (EXECUTING, RECOVERING),
-        (EMERGENCY_STOP, ""),
-        (EMERGENCY_STOP, ""),
-        (EXECUTING, FOLLOWING),
-    ]
+    assert trace == [FWD, REC, EMERGENCY_STOP, EMERGENCY_STOP, FWD]
     assert fsm.route.route_id == "m1-r1" and fsm.pending is None
 
 
+@takes("stalled")
 def test_other_planner_holds_fail_after_the_stall_timeout():
-    fsm, _, trace = play([(1.0, status("no_sdf")), (11.0, Tick()), (11.01, Tick())], executing())
-    assert trace == [(EXECUTING, WAITING_CLEAR)] * 2 + [(FAILED, "")]
+    fsm, actions, trace = play([(1.0, status("no_sdf")), (11.0, Tick()), (11.01, Tick())], executing())
+    assert trace == [FWD, FWD, FAILED] and took(actions) == ["stalled"]
     assert fsm.reason == "no_sdf for > 10 s"
 
 
 def test_a_changed_hold_reason_restarts_the_hold_timer():
-    fsm, _, trace = play(
-        [(1.0, status("stale_sdf")), (8.0, status("no_feasible_trajectory")), (11.5, Tick())], executing()
-    )
-    assert trace[-1] == (EXECUTING, RECOVERING)  # 3.5 s of no_feasible, not 10.5 s of stale_sdf
+    _, _, trace = play([(1.0, status("stale_sdf")), (8.0, status("no_feasible_trajectory")), (11.5, Tick())],
+                       executing())
+    assert trace[-1] == REC  # 3.5 s of no_feasible, not 10.5 s of stale_sdf
 
 
 # --- peers ------------------------------------------------------------------
 
 
-def test_lost_peer_waits_and_a_quick_return_resumes():
-    fsm = executing()
-    fsm, _, trace = play(
-        [(0.0, PeerChange("local_planner", True)), (1.0, PeerChange("local_planner", False)), (2.5, Tick()), (2.9, PeerChange("local_planner", True))],
-        fsm,
-    )
-    assert trace == [(EXECUTING, FOLLOWING), (EXECUTING, WAITING_CLEAR), (EXECUTING, WAITING_CLEAR), (EXECUTING, FOLLOWING)]
-    assert fsm.reason == "cleared: waiting for peer local_planner"
-
-
-def test_lost_peer_fails_after_the_peer_timeout_naming_it():
-    fsm, _, trace = play(
-        [(0.0, PeerChange("threat", True)), (1.0, PeerChange("threat", False)), (3.0, Tick()), (3.01, Tick())],
+@takes("peer_lost")
+def test_a_lost_planner_is_an_emergency_stop_and_its_return_resumes():
+    fsm, actions, trace = play(
+        [(0.0, PeerChange("local_planner", True)), (1.0, PeerChange("local_planner", False)), (2.5, Tick()),
+         (9.0, PeerChange("local_planner", True))],
         executing(),
     )
-    assert trace[-2:] == [(EXECUTING, WAITING_CLEAR), (FAILED, "")]
-    assert fsm.reason == "peer_lost: threat gone for > 2 s"
+    assert trace == [FWD, EMERGENCY_STOP, EMERGENCY_STOP, FWD]
+    assert took(actions) == ["peer_lost", "released"]
+    assert of(StateChanged, actions)[0].reason == "peer_lost: local_planner"
+    assert fsm.reason == "peer local_planner back"
 
 
-def test_peer_timeout_zero_fails_at_once():
-    params = MissionParams(peer_timeout_s=0.0)
-    fsm, _, _ = play([(0.0, PeerChange("vehicle_sim", True)), (1.0, PeerChange("vehicle_sim", False))], executing(params=params), params)
-    assert fsm.state == FAILED and fsm.reason == "peer_lost: vehicle_sim"
+def test_a_lost_threat_abandons_a_replan_and_stops():
+    _, _, trace = play([(0.0, PeerChange("threat", True)), (1.0, status("blocked")), (4.5, Tick()),
+                        (4.6, PeerChange("threat", False))], executing())
+    assert trace[-2:] == [REC, EMERGENCY_STOP]
+
+
+@takes("peer_back_fail")
+def test_peer_return_fail_fails_the_mission_when_the_peer_is_back():
+    params = MissionParams(peer_return="fail")
+    fsm, actions, trace = play(
+        [(0.0, PeerChange("threat", True)), (1.0, PeerChange("threat", False)), (3.0, PeerChange("threat", True))],
+        executing(params=params), params)
+    assert trace == [FWD, EMERGENCY_STOP, FAILED] and took(actions)[-1] == "peer_back_fail"
+
+
+@takes("peer_timeout")
+def test_lost_peer_fails_after_the_peer_timeout_naming_it():
+    fsm, actions, trace = play(
+        [(0.0, PeerChange("threat", True)), (1.0, PeerChange("threat", False)), (31.0, Tick()), (31.01, Tick())],
+        executing(),
+    )
+    assert trace[-2:] == [EMERGENCY_STOP, FAILED] and took(actions)[-1] == "peer_timeout"
+    assert fsm.reason == "peer_lost: threat gone for > 30 s"
+
+
+def test_the_brake_and_a_lost_peer_both_release_before_the_vehicle_runs():
+    _, _, trace = play(
+        [(0.0, PeerChange("local_planner", True)), (1.0, ebrake(True)), (2.0, PeerChange("local_planner", False)),
+         (3.0, ebrake(False)), (4.0, PeerChange("local_planner", True))],
+        executing(),
+    )
+    assert trace == [FWD, EMERGENCY_STOP, EMERGENCY_STOP, EMERGENCY_STOP, FWD]
+
+
+def test_a_peer_lost_while_planning_stops_the_route_once_planned():
+    fsm, actions, trace = play([(0.0, PeerChange("threat", True)), (0.1, start_request()),
+                                (0.2, PeerChange("threat", False)), (0.3, ok("m1-r1"))])
+    assert trace[-1] == EMERGENCY_STOP and fsm.reason == "route m1-r1 planned; peer_lost: threat"
 
 
 def test_a_peer_never_seen_alive_and_non_execution_peers_do_not_matter():
-    fsm = executing()
     after, _, _ = play(
-        [(1.0, PeerChange("threat", False)), (1.0, PeerChange("global_planner", True)), (2.0, PeerChange("global_planner", False)), (9.0, Tick())],
-        fsm,
-    )
-    assert (after.state, after.substate) == (EXECUTING, FOLLOWING)
-
-
-def test_a_lost_peer_also_fails_an_emergency_stop():
-    fsm, _, trace = play(
-        [(0.0, PeerChange("local_planner", True)), (1.0, ebrake(True)), (2.0, PeerChange("local_planner", False)), (4.5, Tick())],
+        [(1.0, PeerChange("threat", False)), (1.0, PeerChange("global_planner", True)),
+         (2.0, PeerChange("global_planner", False)), (9.0, Tick())],
         executing(),
     )
-    assert trace[-2:] == [(EMERGENCY_STOP, ""), (FAILED, "")]
+    assert state_path(after) == FWD
 
 
 # --- operator: pause, resume, abort -----------------------------------------
 
 
+@takes("pause", "resume")
 def test_pause_deactivates_and_resume_reactivates():
     fsm, actions = step(executing(), MissionRequest(action="pause"), 1.0)
-    assert fsm.state == PAUSED and not planner_command(fsm).active
+    assert fsm.state == PAUSED and not planner_command(fsm).active and took(actions) == ["pause"]
     assert of(CommandPlanner, actions)[0].active is False
     fsm, _ = step(fsm, Tick(), 500.0)  # no timeout while paused
     assert fsm.state == PAUSED
     fsm, actions = step(fsm, MissionRequest(action="resume"), 501.0)
-    assert (fsm.state, fsm.substate) == (EXECUTING, FOLLOWING)
+    assert state_path(fsm) == FWD and took(actions) == ["resume"]
     assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r1", "m1")]
-    assert actions[-1] == MissionReply(ok=True, state=EXECUTING, reason="resumed")
+    assert actions[-1] == MissionReply(ok=True, state=ACTIVE, reason="resumed")
 
 
+@takes("resume_in_emergency")
 def test_resume_while_the_ebrake_stands_enters_emergency_stop():
-    fsm, _, trace = play([(1.0, ebrake(True)), (2.0, MissionRequest(action="pause")), (3.0, MissionRequest(action="resume"))], executing())
-    assert trace == [(EMERGENCY_STOP, ""), (PAUSED, ""), (EMERGENCY_STOP, "")]
+    _, actions, trace = play(
+        [(1.0, ebrake(True)), (2.0, MissionRequest(action="pause")), (3.0, MissionRequest(action="resume"))],
+        executing())
+    assert trace == [EMERGENCY_STOP, PAUSED, EMERGENCY_STOP] and took(actions)[-1] == "resume_in_emergency"
+
+
+def test_a_peer_lost_while_paused_stops_the_resume():
+    _, _, trace = play([(0.0, PeerChange("local_planner", True)), (1.0, MissionRequest(action="pause")),
+                        (2.0, PeerChange("local_planner", False)), (3.0, MissionRequest(action="resume"))],
+                       executing())
+    assert trace[-1] == EMERGENCY_STOP
 
 
 @pytest.mark.parametrize("action", ["pause", "resume"])
@@ -512,18 +684,25 @@ def test_pause_and_resume_are_rejected_when_they_make_no_sense(action):
     assert fsm.state == IDLE and actions[-1].ok is False
 
 
+def test_pause_while_planning_is_refused_with_the_reason():
+    fsm, _ = step(MissionFsm(), start_request(), 0.0)
+    after, actions = step(fsm, MissionRequest(action="pause"), 0.1)
+    assert after == fsm and not actions[-1].ok and "while planning" in actions[-1].reason
+
+
+@takes("abort")
 @pytest.mark.parametrize("setup", ["planning", "executing", "ebrake", "paused", "failed"])
 def test_abort_returns_to_idle_with_the_planner_inactive(setup):
     events = {
         "planning": [(0.0, start_request())],
-        "executing": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15)))],
-        "ebrake": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15))), (1.0, ebrake(True))],
-        "paused": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=True, path=line_path(0, 15))), (1.0, MissionRequest(action="pause"))],
+        "executing": [(0.0, start_request()), (0.1, ok("m1-r1"))],
+        "ebrake": [(0.0, start_request()), (0.1, ok("m1-r1")), (1.0, ebrake(True))],
+        "paused": [(0.0, start_request()), (0.1, ok("m1-r1")), (1.0, MissionRequest(action="pause"))],
         "failed": [(0.0, start_request()), (0.1, PlanResult("m1-r1", ok=False, reason="x"))],
     }[setup]
     fsm, _, _ = play(events)
     fsm, actions = step(fsm, MissionRequest(action="abort"), 2.0)
-    assert fsm.state == IDLE and fsm.mission is None and fsm.pending is None
+    assert fsm.state == IDLE and fsm.mission is None and fsm.pending is None and took(actions) == ["abort"]
     assert planner_command(fsm) == CommandPlanner(False, "open_area_following", "", "")
     assert actions[-1] == MissionReply(ok=True, state=IDLE, reason="mission m1 aborted")
     assert of(StateChanged, actions)[0].mission_id == "m1"
@@ -534,21 +713,38 @@ def test_abort_in_idle_is_harmless():
     assert fsm == MissionFsm() and actions == [MissionReply(ok=True, state=IDLE, reason="nothing to abort")]
 
 
+# --- the table ----------------------------------------------------------------
+
+
+def test_every_row_of_the_table_is_taken_by_a_test():
+    assert sorted(set(TABLE) - _TAKEN) == []
+
+
+def test_the_readme_shows_the_table_as_declared():
+    from services.mission_manager import transitions
+
+    assert transitions.main(["--check"]) == 0, "run: python -m services.mission_manager.transitions --write"
+
+
 # --- determinism ------------------------------------------------------------
 
 _EVENTS = st.sampled_from(
     [
         start_request(),
+        MissionRequest(action="start", mission_id="m1", tasks=TASKS),
         MissionRequest(action="pause"),
         MissionRequest(action="resume"),
         MissionRequest(action="abort"),
-        PlanResult("m1-r1", ok=True, path=line_path(0, 15)),
-        PlanResult("m1-r2", ok=True, path=line_path(5, 15)),
+        ok("m1-r1"),
+        ok("m1-r2", 5, 15, direction=-1),
+        ok("m1-r3"),
         PlanResult("m1-r1", ok=False, reason="blocked"),
         status(""),
         status("no_feasible_trajectory", pointer=6),
         status("stale_state"),
         status(done=True),
+        status(done=True, route="m1-r2"),
+        status(direction=-1, route="m1-r2"),
         ebrake(True),
         ebrake(False),
         PeerChange("local_planner", True),
@@ -558,9 +754,10 @@ _EVENTS = st.sampled_from(
 )
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(0.0, 5.0), _EVENTS), max_size=40))
 def test_same_events_give_the_same_states_and_actions(gaps_and_events):
+    """Any event sequence: deterministic, only declared transitions (step raises otherwise), invariants hold."""
     t, events = 0.0, []
     for gap, event in gaps_and_events:
         t += gap
@@ -569,38 +766,30 @@ def test_same_events_give_the_same_states_and_actions(gaps_and_events):
     second = play(events)
     assert first == second
     fsm = first[0]
-    # The planner runs exactly while executing or emergency-stopped with a route.
-    assert planner_command(fsm).active == (fsm.state in (EXECUTING, EMERGENCY_STOP))
-    assert (fsm.substate != "") == (fsm.state == EXECUTING)
+    running = state_path(fsm) in (FWD, REV) or state_path(fsm) == REC or fsm.state == EMERGENCY_STOP
+    assert planner_command(fsm).active == (running and fsm.route is not None)
+    assert (fsm.phase != "") == (fsm.state == ACTIVE)
     assert 0.0 <= fsm.progress <= 1.0
+    for change in of(StateChanged, first[1]):
+        if change.transition:
+            assert TABLE[change.transition].target.split("/")[0] == change.to_state.split("/")[0]
 
 
 def test_a_recorded_sequence_replays_to_the_same_trace():
     events = [
         (0.0, start_request()),
-        (0.2, PlanResult("m1-r1", ok=True, path=line_path(0, 15))),
+        (0.2, ok("m1-r1")),
         (1.0, status(progress=0.2, pointer=3)),
         (2.0, ebrake(True)),
         (2.5, ebrake(False)),
         (3.0, status("no_feasible_trajectory", pointer=6)),
         (6.5, Tick()),
-        (7.0, PlanResult("m1-r2", ok=True, path=line_path(6, 15))),
-        (8.0, status(progress=0.5)),
-        (9.0, status(done=True)),
+        (7.0, ok("m1-r2", 6, 15)),
+        (8.0, status(progress=0.5, route="m1-r2")),
+        (9.0, status(done=True, route="m1-r2")),
     ]
     _, _, trace = play(events)
-    assert trace == [
-        (PLANNING, ""),
-        (EXECUTING, FOLLOWING),
-        (EXECUTING, FOLLOWING),
-        (EMERGENCY_STOP, ""),
-        (EXECUTING, FOLLOWING),
-        (EXECUTING, WAITING_CLEAR),
-        (EXECUTING, RECOVERING),
-        (EXECUTING, FOLLOWING),
-        (EXECUTING, FOLLOWING),
-        (COMPLETED, ""),
-    ]
+    assert trace == [PLAN, FWD, FWD, EMERGENCY_STOP, FWD, FWD, REC, FWD, FWD, COMPLETED]
     assert play(events) == play(events)
 
 
@@ -610,8 +799,8 @@ def test_progress_after_a_replan_continues_from_where_it_was():
             (1.0, status(progress=0.4, pointer=6)),
             (2.0, status("no_feasible_trajectory", progress=0.4, pointer=6)),
             (5.5, Tick()),
-            (6.0, PlanResult("m1-r2", ok=True, path=line_path(6, 15))),
-            (7.0, status(progress=0.5)),
+            (6.0, ok("m1-r2", 6, 15)),
+            (7.0, status(progress=0.5, route="m1-r2")),
         ],
         executing(),
     )
@@ -643,6 +832,7 @@ def test_remaining_keeps_waypoints_ahead_of_the_pointer_and_always_the_last():
         ({"emergency_timeout_s": 0.0}, "emergency_timeout_s"),
         ({"execution_peers": ["recorder"]}, "execution_peers"),
         ({"peer_timeuot_s": 1.0}, "peer_timeuot_s"),
+        ({"peer_return": "ignore"}, "peer_return"),
     ],
 )
 def test_bad_params_fail_loudly_naming_the_field(raw, field):

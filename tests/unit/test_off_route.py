@@ -6,9 +6,7 @@ from __future__ import annotations
 from services.local_planner.core import Planner, PlannerState
 from services.local_planner.core.planner import REASON_OFF_ROUTE
 from tests import factories as F
-from tests.unit.test_mission_fsm import (
-    EXECUTING, RECOVERING, WAITING_CLEAR, RequestPlan, Tick, executing, of, play, status,
-)
+from tests.unit.test_mission_fsm import FWD, REC, RequestPlan, Tick, executing, of, play, status
 
 
 def _step(x: float, y: float, v: float = 0.0):
@@ -37,5 +35,5 @@ def test_moving_or_mid_route_is_not_off_route():
 def test_the_mission_replans_from_where_an_off_route_vehicle_stands():
     fsm, actions, trace = play([(1.0, status("off_route", pointer=14)), (4.01, Tick())],
                                executing())
-    assert trace == [(EXECUTING, WAITING_CLEAR), (EXECUTING, RECOVERING)]
+    assert trace == [FWD, REC]
     assert len(of(RequestPlan, actions)) == 1 and fsm.replans == 1

@@ -5,21 +5,14 @@
 """
 
 from services.mission_manager.core.fsm import (
-    COMPLETED,
-    EMERGENCY_STOP,
-    EXECUTING,
-    FAILED,
-    FOLLOWING,
-    IDLE,
-    PAUSED,
-    PLANNING,
-    RECOVERING,
-    WAITING_CLEAR,
     Mission,
     MissionFsm,
     Route,
+    current_task,
     planner_command,
+    state_path,
     step,
+    substate,
 )
 from services.mission_manager.core.messages import (
     Action,
@@ -32,20 +25,40 @@ from services.mission_manager.core.messages import (
     Tick,
 )
 from services.mission_manager.core.params import CONTEXTS, PEERS, MissionParams
+from services.mission_manager.core.tasks import Task
+from services.mission_manager.core.transitions import (
+    ACTIVE,
+    COMPLETED,
+    EMERGENCY_STOP,
+    EXECUTING,
+    FAILED,
+    FORWARD,
+    IDLE,
+    PAUSED,
+    PLANNING,
+    RECOVERING,
+    REVERSING,
+    STANDING,
+    TABLE,
+    Transition,
+)
 
 __all__ = [
+    "ACTIVE",
     "COMPLETED",
     "CONTEXTS",
     "EMERGENCY_STOP",
     "EXECUTING",
     "FAILED",
-    "FOLLOWING",
+    "FORWARD",
     "IDLE",
     "PAUSED",
     "PEERS",
     "PLANNING",
     "RECOVERING",
-    "WAITING_CLEAR",
+    "REVERSING",
+    "STANDING",
+    "TABLE",
     "Action",
     "CommandPlanner",
     "Event",
@@ -57,7 +70,12 @@ __all__ = [
     "RequestPlan",
     "Route",
     "StateChanged",
+    "Task",
     "Tick",
+    "Transition",
+    "current_task",
     "planner_command",
+    "state_path",
     "step",
+    "substate",
 ]

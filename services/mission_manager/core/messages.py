@@ -49,6 +49,8 @@ class RequestPlan(msgspec.Struct, frozen=True):
     directions: tuple[int, ...]
     strategy: str
     avoid: tuple[Region, ...] = ()  # where the route was found blocked (a replan keeps out of them)
+    implement_width_m: float | None = None  # a cover task's swath
+    headland_m: float | None = None  # a cover task's turning strip
 
 
 class CommandPlanner(msgspec.Struct, frozen=True):
@@ -61,14 +63,18 @@ class CommandPlanner(msgspec.Struct, frozen=True):
 
 
 class StateChanged(msgspec.Struct, frozen=True):
-    """The mission state, substate or reason changed: log it and publish MissionState."""
+    """The mission state, its cause or the task changed: log it and publish MissionState.
+
+    States are paths (`ACTIVE/EXECUTING/FORWARD`); `transition` names the row of the
+    table taken ("" when only the cause changed, e.g. the planner's hold).
+    """
 
     from_state: str
-    from_substate: str
     to_state: str
-    to_substate: str
     reason: str
     mission_id: str
+    transition: str = ""
+    task_index: int = -1
 
 
 Action = RequestPlan | CommandPlanner | StateChanged | MissionReply
