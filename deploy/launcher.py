@@ -441,9 +441,12 @@ class Deployment:
         is up again (its tokens, a router's listener), raising LaunchError as start() does. Returns the
         seconds from the restart to up."""
         c = self.child(name)
-        if c.returncode is None:
+        if not c.killed and c.returncode is None:
             raise LaunchError(f"{name} is still running: kill() it first")
-        c.popen.wait()
+        try:
+            c.popen.wait(self.stop_timeout_s)  # a signal just sent is not yet an exit
+        except subprocess.TimeoutExpired:
+            raise LaunchError(f"{name} did not exit after kill()") from None
         t0 = time.monotonic()
         self._popen(c)
         c.killed = c.stop_requested = c.forced = False

@@ -280,3 +280,44 @@ def test_a_child_whose_launcher_is_already_gone_exits_before_starting(tmp_path):
     assert rc == 1
     events = log_events(log)
     assert "launcher_gone" in events and "started" not in events
+
+
+def site(*processes: dict, edge_port: int = 0) -> Descriptor:
+    """Dummy processes on an edge host and vehicle hosts `a` and `b`, each with its router."""
+    procs = [{**p, "module": DUMMY, "args": ["--service-name", p["name"]]} for p in processes]
+    hosts = [{"name": "edge", "role": "edge", "router": f"tcp/127.0.0.1:{edge_port}"},
+             {"name": "a", "role": "vehicle", "router": "tcp/127.0.0.1:0"},
+             {"name": "b", "role": "vehicle", "router": "tcp/127.0.0.1:0"}]
+    return decode_mapping({"vehicles": ["a", "b"], "process": procs, "host": hosts, "name": "t",
+                           "bus": {"mode": "client"}}, Descriptor)
+
+
+@pytest.mark.timeout(90)
+def test_a_site_runs_a_router_per_host_and_each_vehicle_process_once_per_vehicle(tmp_path):
+    desc = site({"name": "planner", "host": "edge"}, {"name": "loop", "host": "vehicle"})
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        dep.start()
+        assert [c.name for c in dep.children] == ["router-edge", "router-a", "router-b", "planner", "loop@a",
+                                                  "loop@b"]
+        assert "--vehicle a" in " ".join(dep.child("loop@a").argv)
+        # The launcher's session is on the edge router: the vehicles' tokens reach it over the links.
+        assert {"fleet/a/alive/loop", "fleet/b/alive/loop"} <= dep.alive_tokens()
+        dep.kill("router-edge")
+        assert dep.restart("router-edge") > 0
+        # The launcher's session and the vehicle routers link to the new edge router again.
+        relinked = lambda: "fleet/b/alive/loop" in dep.bus.alive_now("fleet/*/alive/*", timeout_s=0.5)  # noqa: E731
+        assert dep.wait(relinked, timeout_s=30) == "condition"
+    assert dep.crashed() == []
+
+
+@pytest.mark.timeout(60)
+def test_a_vehicle_host_starts_alone_its_router_and_processes_while_the_edge_is_away(tmp_path):
+    from deploy.launcher import free_port
+
+    desc = site({"name": "planner", "host": "edge"}, {"name": "loop", "host": "vehicle"},
+                edge_port=free_port("127.0.0.1"))
+    with Deployment(desc, recordings_dir=tmp_path, host="vehicle:a") as dep:
+        dep.start()  # no edge router anywhere: a vehicle starts in a partition too
+        assert [c.name for c in dep.children] == ["router", "loop"]
+        assert dep.alive_tokens() == {"fleet/a/alive/loop"}
+    assert dep.crashed() == []

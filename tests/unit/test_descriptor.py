@@ -9,7 +9,9 @@ from deploy.descriptor import (
     BusSection,
     join_endpoint,
     load_descriptor,
+    local_endpoint,
     override,
+    router_zid,
     split_endpoint,
 )
 
@@ -120,3 +122,67 @@ def test_overrides_are_validated_again(tmp_path):
 def test_endpoints_split_and_join(endpoint, host, port):
     assert split_endpoint(endpoint) == (host, port)
     assert join_endpoint(host, port) == endpoint
+
+
+def test_site_descriptor_puts_the_safety_loop_on_the_vehicle_with_its_own_router():
+    d = load_descriptor("site")
+    assert [h.spec for h in d.host] == ["edge:edge", "vehicle:amr1"]
+    vehicle = d.host_named("vehicle:amr1")
+    assert d.links_of(vehicle) == [d.host_named("edge")]
+    on_vehicle = [p.name for p in d.processes_on(vehicle)]
+    assert on_vehicle == ["vehicle_recorder", "vehicle_sim", "threat", "local_planner"]
+    assert [p.name for p in d.processes_on(d.host_named("edge"))] == ["recorder", "global_planner", "mission_manager"]
+    assert "fleet/*/threat/sdf" in vehicle.keep_local and d.bus.mode == "client"
+    assert d.host_named("vehicle") == vehicle  # the only vehicle host
+
+
+HOSTS = '''vehicles = ["a"]
+[bus]
+mode = "client"
+[[host]]
+name = "edge"
+role = "edge"
+router = "tcp/0.0.0.0:7447"
+address = "tcp/10.0.0.5:7447"
+[[host]]
+name = "a"
+role = "vehicle"
+router = "tcp/127.0.0.1:7448"
+'''
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        ('[[host]]\nname = "e2"\nrole = "edge"\nrouter = "tcp/127.0.0.1:1"\n', ["exactly one edge host"]),
+        ('[[host]]\nname = "b"\nrole = "vehicle"\nrouter = "tcp/127.0.0.1:1"\n', ["one vehicle host per vehicle"]),
+        ('[[host]]\nname = "x"\nrole = "cloud"\nrouter = "tcp/127.0.0.1:1"\n', ["role", "cloud"]),
+    ],
+)
+def test_bad_hosts_are_named(tmp_path, extra, words):
+    with pytest.raises(ConfigError) as err:
+        load_descriptor(write(tmp_path, HOSTS + extra))
+    assert all(w in str(err.value) for w in words), str(err.value)
+
+
+def test_hosts_need_client_mode_and_their_own_routers(tmp_path):
+    with pytest.raises(ConfigError, match="mode"):
+        load_descriptor(write(tmp_path, HOSTS.replace('mode = "client"', 'mode = "peer"')))
+    with pytest.raises(ConfigError, match="bus.router"):
+        load_descriptor(write(tmp_path, HOSTS.replace('mode = "client"', 'mode = "client"\nrouter = "tcp/1.2.3.4:1"')))
+
+
+def test_a_host_is_named_by_role_and_name_and_a_wildcard_listener_is_reached_on_loopback(tmp_path):
+    d = load_descriptor(write(tmp_path, HOSTS))
+    assert d.host_named("vehicle:a").name == "a" and d.host_named("edge").reach == "tcp/10.0.0.5:7447"
+    with pytest.raises(ValueError, match="vehicle:b"):
+        d.host_named("vehicle:b")
+    assert local_endpoint("tcp/0.0.0.0:7447") == "tcp/127.0.0.1:7447"
+    assert router_zid("edge") == router_zid("edge") != router_zid("amr1")
+
+
+def test_a_recorder_may_run_on_each_side_but_no_other_service_twice(tmp_path):
+    two = '[[process]]\nname = "r1"\nservice = "{s}"\nhost = "edge"\n[[process]]\nname = "r2"\nservice = "{s}"\nhost = "vehicle"\n'
+    load_descriptor(write(tmp_path, two.format(s="recorder")))
+    with pytest.raises(ConfigError, match="both serve threat"):
+        load_descriptor(write(tmp_path, two.format(s="threat")))
