@@ -12,6 +12,8 @@ import threading
 import time
 from pathlib import Path
 
+import zenoh
+
 from common import keys, logs
 from common.bus import Bus, BusConfig
 from deploy.launcher import free_port as launcher_free_port
@@ -101,9 +103,13 @@ def log_records(log_path: Path) -> list[dict]:
 
 
 def send_raw(bus: Bus, key: str, payloads) -> None:
-    """Put payloads on `key` as they are, bypassing the Struct (and so its invariants)."""
+    """Put payloads on `key` as they are, bypassing the Struct (and so its invariants).
+
+    Blocking congestion control: a burst on a loaded machine must not lose a case to a full queue
+    (the default drops), or the test would blame the service for a message it never got.
+    """
     for payload in payloads:
-        bus.session.put(key, payload)
+        bus.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
 
 
 def wait_dropped(log_path: Path, key: str, cases, proc: subprocess.Popen | None = None,

@@ -57,8 +57,7 @@ class FakePeers:
         self.bus.subscribe(keys.MISSION_STATE.for_vehicle(V), MissionState, self.states.add)
         self.bus.subscribe(keys.PLANNER_COMMAND.for_vehicle(V), PlannerCommand, self.commands.add)
         self.bus.queryable(keys.PLAN.for_vehicle(V), PlanRequest, self._plan)
-        for peer in peers:
-            self.bus.declare_alive(keys.alive(V, peer))
+        self.tokens = {peer: self.bus.declare_alive(keys.alive(V, peer)) for peer in peers}
         self.status_pub = self.bus.publisher(keys.PLANNER_STATUS.for_vehicle(V))
         self.ebrake_pub = self.bus.publisher(keys.EBRAKE.for_vehicle(V))
         self._state_pub = self.bus.publisher(keys.STATE.for_vehicle(V))
@@ -107,6 +106,13 @@ class FakePeers:
                 route_id=self.commands.items[-1].route_id if self.commands.items else "",  # the route it drives
             )
         )
+
+    def kill(self, peer: str) -> None:
+        """The peer's process is gone: its liveliness token vanishes."""
+        self.tokens.pop(peer).undeclare()
+
+    def revive(self, peer: str) -> None:
+        self.tokens[peer] = self.bus.declare_alive(keys.alive(V, peer))
 
     def ebrake(self, active: bool) -> None:
         self.ebrake_pub.put(EmergencyBrake(header=self._stamp.header(), active=active, reason="pedestrian"))
@@ -200,6 +206,18 @@ def test_ebrake_rising_edge_enters_emergency_stop_and_keeps_the_planner_active(s
     assert peers.commands.wait_for(lambda c: True, commands).active  # the 2 Hz heartbeat still says active
     peers.ebrake(False)
     peers.states.wait_for(executing, states)
+
+
+def test_a_lost_local_planner_is_an_emergency_stop_and_its_return_resumes(system):
+    peers, _, _ = system
+    start_and_execute(peers)
+    states = peers.states.mark()
+    peers.kill("local_planner")
+    stop = peers.states.wait_for(lambda m: m.state == "EMERGENCY_STOP", states)
+    assert (stop.transition, stop.reason) == ("peer_lost", "peer_lost: local_planner")
+    peers.revive("local_planner")
+    back = peers.states.wait_for(executing, states)
+    assert back.transition == "released" and back.reason == "peer local_planner back"
 
 
 @pytest.mark.parametrize("payload", [b"{not json", msgspec.json.encode({"action": "fly"})])
