@@ -46,7 +46,8 @@ from services.local_planner.node import Snapshot
 from services.local_planner.wire import path_in
 from services.mission_manager.core import COMPLETED, FAILED, MissionParams, Tick
 from services.mission_manager.node import MissionNode, plan_request, plan_result, scenario_mission
-from services.threat.core import ThreatCore
+from services.threat import registry as threats
+from services.threat.core.model import ThreatModel
 from services.threat.node import ThreatNode
 from services.vehicle_sim.core import VehicleSim
 from services.vehicle_sim.node import SimNode
@@ -66,6 +67,7 @@ class RunTrace:
     scenario: str
     planner: str
     seed: int
+    threat: str = threats.DEFAULT  # the threat implementation that ran
     t_s: list[float] = field(default_factory=list)
     x: list[float] = field(default_factory=list)
     y: list[float] = field(default_factory=list)
@@ -93,23 +95,24 @@ class RunTrace:
     actors: dict[str, list[tuple[float, float]]] = field(default_factory=dict)  # true actor tracks (plots)
 
 
-_THREAT_CORES: dict[bytes, ThreatCore] = {}
+_THREAT_MODELS: dict[tuple[bytes, str], ThreatModel] = {}
 
 
-def _threat_core(scenario: Scenario) -> ThreatCore:
-    # The static raster and its distance field are built once per scenario and shared by its runs
-    # (ThreatCore holds only what never changes; the latch lives in the node's ThreatState).
-    key = msgspec.json.encode(scenario)
-    if key not in _THREAT_CORES:
-        _THREAT_CORES[key] = ThreatCore.from_scenario(scenario)
-    return _THREAT_CORES[key]
+def _threat_model(scenario: Scenario, threat: str) -> ThreatModel:
+    # The static raster and its distance field are built once per scenario and implementation and shared by
+    # its runs (a model holds only what never changes; the latch and tracks live in the node's state).
+    key = (msgspec.json.encode(scenario), threat)
+    if key not in _THREAT_MODELS:
+        _THREAT_MODELS[key] = threats.from_scenario(threat, scenario)
+    return _THREAT_MODELS[key]
 
 
 class ClosedLoop:
     """One run's nodes and their schedule; `run()` drives it to the end."""
 
     def __init__(self, scenario: Scenario, planner: str | LocalPlanner, seed: int,
-                 mission_params: MissionParams = MissionParams(), time_limit_s: float | None = None) -> None:
+                 mission_params: MissionParams = MissionParams(), time_limit_s: float | None = None,
+                 threat: str = threats.DEFAULT) -> None:
         self.scenario = scenario
         self.profile = scenario.vehicle_profile()
         self.now_s = 0.0
@@ -117,14 +120,14 @@ class ClosedLoop:
         clock = lambda: self.now_ns  # noqa: E731  (every header on simulated time)
         self.local = make_planner(planner, scenario, VEHICLE_ID, clock) if isinstance(planner, str) else planner
         self.vehicle = SimNode(VEHICLE_ID, VehicleSim(scenario, self.profile, seed=seed), SIM_RATE_HZ, clock)
-        self.threat = ThreatNode(VEHICLE_ID, _threat_core(scenario), self._on_ebrake, clock)
+        self.threat = ThreatNode(VEHICLE_ID, _threat_model(scenario, threat), self._on_ebrake, clock)
         self.mission = MissionNode(VEHICLE_ID, mission_params, clock)
         # The world the live service loads, so a replan routes round a blockage here as it does live; no
         # time budget (monotonic=None): a search bounded by wall time would not be deterministic.
         self.global_planner = GlobalPlannerNode(VEHICLE_ID, self.profile, clock=clock,
                                                 world=planner_world(scenario), monotonic=None)
         self.limit_s = scenario.time_limit_s if time_limit_s is None else time_limit_s
-        self.trace = RunTrace(scenario=scenario.name, planner=self.local.name, seed=seed)
+        self.trace = RunTrace(scenario=scenario.name, planner=self.local.name, seed=seed, threat=threat)
         self.path_msg: GlobalPath | None = None
         self.path_core: PathIn | None = None
         self.ebrake_msg: EmergencyBrake | None = None

@@ -26,6 +26,7 @@ from benchmarks.suite import (PLANNERS, Result, generate_worlds, jobs, real_time
                               run_with_progress, worker_count)
 from common.config import ConfigError
 from common.scenario import load_scenario, suite
+from services.threat import registry as threat_registry
 
 
 def _fmt(value, digits: int = 2) -> str:
@@ -42,12 +43,14 @@ def results_table(results: Sequence[Result]):
     from rich.table import Table
 
     table = Table(title="closed-loop evaluation")
-    for col in ("scenario", "planner", "seed", "outcome", "pass", "time s", "coll", "min clr m", "rms dev m",
+    threats = len({r.metrics.threat for r in results}) > 1
+    for col in ("scenario", "planner", *(("threat",) if threats else ()), "seed", "outcome", "pass", "time s", "coll", "min clr m", "rms dev m",
                 "max dev m", "final m", "final rad", "false compl", "ebrake", "p99 ms", "rt x", "why not"):
-        table.add_column(col, justify="left" if col in ("scenario", "planner", "outcome", "why not") else "right")
+        table.add_column(col, justify="left" if col in ("scenario", "planner", "threat", "outcome", "why not")
+                         else "right")
     for r in results:
         m = r.metrics
-        table.add_row(m.scenario, m.planner, str(m.seed), m.outcome, "[green]pass" if r.passed else "[red]FAIL",
+        table.add_row(m.scenario, m.planner, *((m.threat,) if threats else ()), str(m.seed), m.outcome, "[green]pass" if r.passed else "[red]FAIL",
                       _fmt(m.time_s, 1), str(m.collisions), _fmt(m.min_clearance_m), _fmt(m.rms_path_deviation_m),
                       _fmt(m.max_path_deviation_m), _fmt(m.final_position_error_m), _fmt(m.final_heading_error_rad),
                       _fmt(m.false_completion), str(m.ebrake_events), _fmt(m.planner_cycle_p99_ms),
@@ -61,6 +64,8 @@ def parser() -> argparse.ArgumentParser:
                    help="scenario names or .toml paths (default: the suite, every scenario with [criteria])")
     p.add_argument("--planner", action="append", choices=PLANNERS,
                    help="local planner (repeat to compare; default steerstack)")
+    p.add_argument("--threat", action="append", metavar="NAME",
+                   help="threat implementation (repeat to compare; default baseline; docs/threat-models.md)")
     p.add_argument("--seeds", type=int, default=None,
                    help="seeds 0..N-1 per scenario (default 3; 1 on generated worlds)")
     p.add_argument("--jobs", type=int, default=1,
@@ -97,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
         processes = worker_count(args.jobs)
         if seeds < 1:
             raise ValueError(f"--seeds {seeds} out of range: at least 1")
+        for name in args.threat or []:
+            threat_registry.get(name)  # an unknown name fails here, listing the known ones
         if args.generated is not None and args.scenarios:
             raise ValueError("give scenarios or --generated N, not both")
         if args.generated is not None:
@@ -112,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     stream = sys.stderr if args.json else sys.stdout
     console = Console(stderr=args.json, width=None if stream.isatty() else 220)  # a log file gets the whole table
     planners = args.planner or ["steerstack"]
-    done = run_with_progress(jobs(scenarios, planners, seeds), console, processes)
+    done = run_with_progress(jobs(scenarios, planners, seeds, threats=args.threat or [threat_registry.DEFAULT]),
+                             console, processes)
     results = [r for r, _ in done]
     traces = [t for _, t in done]
     if args.json:

@@ -72,6 +72,7 @@ class RunMetrics(msgspec.Struct, frozen=True):
     wall_time_s: float
     real_time_factor: float
     routes: int = 1  # routes planned and driven: more than one after a replan
+    threat: str = "baseline"  # the threat implementation (steerstack evaluate --threat)
 
 
 def wrap(a: float) -> float:
@@ -167,4 +168,5 @@ def measure(trace: RunTrace, scenario: Scenario) -> RunMetrics:
         wall_time_s=trace.wall_s,
         real_time_factor=trace.sim_s / trace.wall_s if trace.wall_s > 0 else math.inf,
         routes=len(trace.paths),
+        threat=trace.threat,
     )

@@ -90,17 +90,19 @@ class Job:
     scenario: Scenario
     planner: str
     seed: int
+    threat: str = "baseline"
 
 
-def jobs(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int, extra_seeds: bool = False) -> list[Job]:
-    """Every (scenario, planner, seed); with `extra_seeds`, a scenario's criteria may ask for more seeds."""
-    return [Job(sc, p, seed) for sc in scenarios for p in planners
+def jobs(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int, extra_seeds: bool = False,
+         threats: Sequence[str] = ("baseline",)) -> list[Job]:
+    """Every (scenario, planner, threat, seed); with `extra_seeds`, a scenario's criteria may ask for more seeds."""
+    return [Job(sc, p, seed, threat) for sc in scenarios for p in planners for threat in threats
             for seed in range(seeds + (criteria_of(sc).extra_seeds if extra_seeds else 0))]
 
 
 def run_job(job: Job) -> tuple[Result, RunTrace]:
     """One run, measured and judged (what a worker process does with a job)."""
-    trace = ClosedLoop(job.scenario, job.planner, job.seed).run()
+    trace = ClosedLoop(job.scenario, job.planner, job.seed, threat=job.threat).run()
     m = measure(trace, job.scenario)
     criteria = criteria_of(job.scenario)
     why = failures(m, criteria)

@@ -56,6 +56,7 @@ PLAN = Topic("global_planner", "plan", "PlanRequest -> PlanReply", "global_plann
 SDF = Topic("threat", "sdf", "SdfTile", "threat", "10 Hz")
 THREAT = Topic("threat", "assessment", "ThreatAssessment", "threat", "10 Hz")
 EBRAKE = Topic("threat", "ebrake", "EmergencyBrake", "threat", "on change; 10 Hz while set")
+THREAT_CONFIG = Topic("threat", "config", "ThreatConfig", "threat", "at start; 1 Hz")
 PLANNER_COMMAND = Topic(
     "mission_manager", "planner_command", "PlannerCommand", "mission_manager", "on change; 2 Hz"
 )
@@ -76,6 +77,7 @@ TOPICS: tuple[Topic, ...] = (
     SDF,
     THREAT,
     EBRAKE,
+    THREAT_CONFIG,
     PLANNER_COMMAND,
     MISSION_STATE,
     MISSION_COMMAND,

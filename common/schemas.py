@@ -22,7 +22,7 @@ needs the key and lives in `common/wire.py`. The rules: docs/wire-rules.md.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import msgspec
 from msgspec import Meta
@@ -221,13 +221,20 @@ class PlanReply(msgspec.Struct, frozen=True):
 TILE_ITEMSIZE = {"float32": 4}  # bytes per cell of each SdfTile.dtype
 
 
+MAX_TILE_FRAMES = 32
+
+
 class SdfTile(msgspec.Struct, frozen=True):
     """Vehicle-centred cost tile: 0.0 free .. 1.0 obstacle (paper VI-A).
 
     Row 0 is the northern edge (pixel y grows southwards, as in VI-A).
-    `data` is row-major `dtype` of `rows * cols` cells: exactly
-    `rows * cols * itemsize` bytes. Cell values are not checked (the planner
-    treats a NaN cell as an obstacle).
+    `data` is row-major `dtype`: `frames` frames of `rows * cols` cells each,
+    exactly `frames * rows * cols * itemsize` bytes. Frame 0 is the world at
+    the tile's stamp; frame k (a predictive threat service) is the predicted
+    cost `k * frame_step_s` later (docs/wire-rules.md, "Time-indexed tiles"):
+    a planner reads frame min(round(t / frame_step_s), frames - 1) for a pose
+    t seconds into its rollout, and one frame is the tile as it always was.
+    Cell values are not checked (the planner treats a NaN cell as an obstacle).
     """
 
     header: Header
@@ -240,18 +247,24 @@ class SdfTile(msgspec.Struct, frozen=True):
     dtype: Literal["float32"] = "float32"
     state_seq: int = -1  # the VehicleState it was centred on
     obstacles_seq: int = -1  # the PerceivedObstacles stamped into it (-1: none received yet)
+    frames: Annotated[int, Meta(ge=1, le=MAX_TILE_FRAMES)] = 1
+    frame_step_s: float = 0.0  # s between frames (> 0 when frames > 1)
 
     def __post_init__(self) -> None:
-        _finite(self, "center_x", "center_y", "resolution_m")
+        _finite(self, "center_x", "center_y", "resolution_m", "frame_step_s")
         if self.resolution_m <= 0.0:
             raise ValueError(f"SdfTile.resolution_m = {self.resolution_m!r} must be > 0")
         if self.rows < 1 or self.cols < 1:
             raise ValueError(f"SdfTile.rows, cols = {self.rows}, {self.cols} must both be >= 1")
-        expected = self.rows * self.cols * TILE_ITEMSIZE[self.dtype]
+        if not 1 <= self.frames <= MAX_TILE_FRAMES:
+            raise ValueError(f"SdfTile.frames = {self.frames} must be in [1, {MAX_TILE_FRAMES}]")
+        if self.frames > 1 and not self.frame_step_s > 0.0:
+            raise ValueError(f"SdfTile.frame_step_s = {self.frame_step_s!r} must be > 0 with {self.frames} frames")
+        expected = self.frames * self.rows * self.cols * TILE_ITEMSIZE[self.dtype]
         if len(self.data) != expected:
             raise ValueError(
-                f"SdfTile.data has {len(self.data)} bytes, rows * cols * itemsize = "
-                f"{self.rows} * {self.cols} * {TILE_ITEMSIZE[self.dtype]} = {expected}"
+                f"SdfTile.data has {len(self.data)} bytes, frames * rows * cols * itemsize = "
+                f"{self.frames} * {self.rows} * {self.cols} * {TILE_ITEMSIZE[self.dtype]} = {expected}"
             )
 
 
@@ -502,6 +515,19 @@ class PlannerConfig(msgspec.Struct, frozen=True):
             raise ValueError(f"PlannerConfig.rate_hz = {self.rate_hz!r} must be a finite rate > 0")
 
 
+class ThreatConfig(msgspec.Struct, frozen=True):
+    """The threat service's configuration, at start and at 1 Hz (late joiners), like PlannerConfig:
+    with it a recording alone rebuilds the threat implementation (`steerstack replay --verify`)."""
+
+    header: Header
+    implementation: str  # its name in the `steerstack.threats` entry-point group
+    version: str
+    params: dict[str, Any]  # the ThreatParams it runs with, as in its TOML (services/threat/README.md)
+    model_params: dict[str, Any] = {}  # the implementation's own [model] table
+    model_sha256: str = ""  # of the model file it loaded ("": none)
+    vehicle_profile: dict[str, float | int | str] = {}  # common.vehicle.VehicleProfile fields
+
+
 # --- encoding ---------------------------------------------------------------
 
 _encoder = msgspec.json.Encoder()
@@ -542,6 +568,7 @@ MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
         Trajectory,
         PlannerStatus,
         PlannerConfig,
+        ThreatConfig,
     )
 }
 

@@ -30,7 +30,9 @@ from replay.index import MissingInput, RecordingIndex
 from replay.planner import Check, PlannerReplay
 from replay.publish import SERVICE_INPUTS, republish, wanted_topics
 from replay.threat import ThreatReplay
-from services.threat.core import ThreatCore, ThreatParams
+from services.threat import registry as threat_registry
+from services.threat.core import ThreatParams
+from services.threat.core.model import ThreatModel
 
 KIND_NAMES = {"trajectory": "trajectory cycles", "status": "statuses", "sdf": "sdf tiles",
               "assessment": "assessments (severity, danger, forward distance, obstacle)"}
@@ -56,13 +58,22 @@ class Tally:
         return self.counts.get((vehicle, kind), [0, 0])[0]
 
 
-def threat_core(args, path: Path) -> tuple[ThreatCore | None, str]:
-    """The threat core the recording was made with, or None and why it cannot be rebuilt."""
+def threat_model(args, path: Path, index: RecordingIndex, vehicle: str) -> tuple[ThreatModel | None, str]:
+    """The threat implementation the recording was made with, or None and why it cannot be rebuilt.
+
+    The vehicle's recorded ThreatConfig names the implementation, its parameters and its model file's hash;
+    a recording from before ThreatConfig existed is the baseline, with `--threat-params` if given."""
     scenario = args.scenario or read_metadata(path).get(RECORDING_METADATA, {}).get("scenario", "")
     if not scenario:
         return None, "no scenario in the recording's metadata (pass --scenario)"
-    params = load_toml(args.threat_params, ThreatParams) if args.threat_params else ThreatParams()
-    return ThreatCore.from_scenario(load_scenario(scenario), params), ""
+    configs = index.messages(keys.THREAT_CONFIG, vehicle)
+    try:
+        if configs:
+            return threat_registry.from_config(configs[0].message, load_scenario(scenario)), ""
+        params = load_toml(args.threat_params, ThreatParams) if args.threat_params else ThreatParams()
+        return threat_registry.from_scenario(threat_registry.DEFAULT, load_scenario(scenario), params), ""
+    except ConfigError as exc:
+        return None, str(exc)
 
 
 def verify(args) -> int:
@@ -74,13 +85,13 @@ def verify(args) -> int:
         print(f"replay: {args.file}: no Trajectory messages recorded", file=sys.stderr)
         return 1
     tally, missing, skipped = Tally(), [], {}
-    core, why_not = threat_core(args, args.file) if not args.no_threat else (None, "--no-threat")
     for v in vehicles:
+        model, why_not = threat_model(args, args.file, index, v) if not args.no_threat else (None, "--no-threat")
         try:
             tally.add(PlannerReplay(index, v).checks())
         except MissingInput as exc:
             missing.append(f"vehicle {v} local planner: {exc}")
-        threat = ThreatReplay(index, v, core) if core is not None else None
+        threat = ThreatReplay(index, v, model) if model is not None else None
         skipped[v] = threat.why_not() if threat is not None else why_not
         if not skipped[v]:
             try:
@@ -156,7 +167,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", action="append", default=[], help="only this vehicle (repeatable; default all)")
     g = p.add_argument_group("--verify")
     g.add_argument("--scenario", help="scenario of the run, for the threat replay (default: the recording's)")
-    g.add_argument("--threat-params", type=Path, help="ThreatParams TOML the threat service ran with")
+    g.add_argument("--threat-params", type=Path,
+                   help="ThreatParams TOML the threat service ran with (recordings without a ThreatConfig only)")
     g.add_argument("--no-threat", action="store_true", help="replay the local planner only")
     g = p.add_argument_group("--publish")
     g.add_argument("--rate", type=float, default=1.0, help="x real time; 0 = as fast as possible (default 1)")

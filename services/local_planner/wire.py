@@ -35,9 +35,11 @@ def state_in(m: VehicleState) -> VehicleStateIn:
 
 
 def tile_in(m: SdfTile) -> TileIn:
-    # rows * cols * 4 == len(data) is a wire invariant (SdfTile.__post_init__, docs/wire-rules.md).
-    data = np.frombuffer(m.data, dtype=np.float32).reshape(m.rows, m.cols)
-    return TileIn(data, m.center_x, m.center_y, m.resolution_m)
+    # frames * rows * cols * 4 == len(data) is a wire invariant (SdfTile.__post_init__, docs/wire-rules.md).
+    data = np.frombuffer(m.data, dtype=np.float32).reshape(m.frames, m.rows, m.cols)
+    # Time-indexed frames taken as their cell-wise maximum: every predicted position counts at every step
+    # (safe, and stricter than reading each step's own frame).
+    return TileIn(data[0] if m.frames == 1 else data.max(axis=0), m.center_x, m.center_y, m.resolution_m)
 
 
 def path_in(m: GlobalPath):

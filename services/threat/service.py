@@ -20,7 +20,9 @@ from common.scenario import load_grid, load_scenario, load_world
 from common.schemas import EmergencyBrake, PerceivedObstacles, VehicleState
 from common.vehicle import load_vehicle
 from common.world import rasterize
-from services.threat.core import ThreatCore, ThreatParams, TileSpec
+from services.threat import registry
+from services.threat.core import ThreatParams, TileSpec
+from services.threat.core.model import ThreatModel
 from services.threat.node import ThreatNode
 
 NAME = "threat"
@@ -29,14 +31,15 @@ NAME = "threat"
 class VehicleThreat:
     """One vehicle's latest state, its node and its publishers."""
 
-    def __init__(self, bus: Bus, vehicle: str, core: ThreatCore) -> None:
+    def __init__(self, bus: Bus, vehicle: str, model: ThreatModel) -> None:
         self.vehicle = vehicle
         self.log = logs.get(NAME, vehicle)
         self.sdf_pub = bus.publisher(keys.SDF.for_vehicle(vehicle))
         self.threat_pub = bus.publisher(keys.THREAT.for_vehicle(vehicle))
         self.ebrake_pub = bus.publisher(keys.EBRAKE.for_vehicle(vehicle), express=True)
+        self.config_pub = bus.publisher(keys.THREAT_CONFIG.for_vehicle(vehicle))
         self._flag = False  # the last e-brake flag sent (one log line per change)
-        self.node = ThreatNode(vehicle, core, self._send_ebrake)
+        self.node = ThreatNode(vehicle, model, self._send_ebrake)
         self._state: tuple[VehicleState, float] | None = None  # (message, time.monotonic() at receipt)
         self.stale = False
 
@@ -68,7 +71,7 @@ class VehicleThreat:
         if state is not None and out.fresh == self.stale:
             self.stale = not out.fresh
             self.log.info("state_stale" if self.stale else "state_fresh",
-                          max_age_s=self.node.core.params.max_state_age_s)
+                          max_age_s=self.node.model.params.max_state_age_s)
         if out.sdf is not None:
             self.sdf_pub.put(out.sdf)
             self.threat_pub.put(out.assessment)
@@ -79,9 +82,15 @@ class ThreatService:
         self.bus = bus
         self.vehicles = vehicles
         self.log = logs.get(NAME)
+        self._rate_hz = rate_hz
         self._loop = PeriodicLoop("threat-loop", 1.0 / rate_hz, self._tick, self.log)
 
     def start(self) -> None:
+        for vt in self.vehicles.values():
+            vt.config_pub.put(vt.node.config_msg())
+            model = vt.node.model
+            vt.log.info("threat_model", implementation=model.name, version=model.version, frames=model.frames,
+                        model_sha256=model.model_sha256[:12])
         for vid, vt in self.vehicles.items():
             self.bus.subscribe(keys.STATE.for_vehicle(vid), VehicleState, vt.on_state)
             self.bus.subscribe(keys.OBSTACLES.for_vehicle(vid), PerceivedObstacles, vt.on_obstacles)
@@ -90,9 +99,12 @@ class ThreatService:
     def stop(self) -> None:
         self._loop.stop()
 
-    def _tick(self, _i: int) -> None:
+    def _tick(self, i: int) -> None:
+        config_due = i % max(1, round(self._rate_hz)) == 0  # 1 Hz, for late joiners and recorders
         for vt in self.vehicles.values():
             try:
+                if config_due:
+                    vt.config_pub.put(vt.node.config_msg())
                 vt.cycle()
             except Exception:  # one bad cycle must not end the loop or starve another vehicle
                 vt.log.exception("cycle_failed")
@@ -119,10 +131,14 @@ def build(bus: Bus, args: argparse.Namespace, params: ThreatParams) -> ThreatSer
         raise ConfigError("no static map: give map = 'FILE.toml' (a [world] table) in --params or --scenario")
     # The static raster is immutable: rasterize once, share it between the fleet's cores.
     static = rasterize(world, spec.resolution_m, grid)
-    vehicles = {vid: VehicleThreat(bus, vid, ThreatCore(static, vehicle, spec, params)) for vid in args.vehicle}
+    vehicles = {vid: VehicleThreat(bus, vid, registry.build(args.threat, static, vehicle, spec, params))
+                for vid in args.vehicle}
     return ThreatService(bus, vehicles, params.rate_hz)
 
 
 def add_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--vehicle-profile", help="vehicle profile name or TOML (default: the scenario's)")
+    parser.add_argument("--threat", default=registry.DEFAULT,
+                        help=f"the threat implementation (entry-point group {registry.GROUP!r}; "
+                             f"default {registry.DEFAULT}; see docs/threat-models.md)")
     return parser

@@ -109,6 +109,7 @@ class Assessment(msgspec.Struct, frozen=True):
     emergency_raw: bool  # this evaluation alone
     obstacle_id: str  # the nearest corridor obstacle ("" when clear)
     reason: str  # why the emergency stands ("" when not)
+    direction: int = 1  # the travel direction the corridor was laid in (+1 / -1)
 
 
 def evaluate(findings: list[Finding], speed_mps: float, vehicle: VehicleProfile, params: ThreatParams,

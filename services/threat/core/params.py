@@ -6,7 +6,7 @@ params TOML fails at start naming the field (common.config).
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 import msgspec
 from msgspec import Meta
@@ -64,6 +64,9 @@ class ThreatParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # The static map: a TOML file with a [world] table (scenarios/README.md format), relative paths from the
     # working directory; "": the scenario's world (simulation).
     map: str = ""
+    # The threat implementation's own parameters ([model] table), checked by the implementation at build
+    # (services/threat/registry.py): the baseline takes none.
+    model: dict[str, Any] = {}
 
     def __post_init__(self) -> None:
         if self.static_emergency and not self.static_threats:

@@ -13,7 +13,7 @@ import msgspec
 import numpy as np
 
 from common.scenario import Scenario, World
-from common.schemas import Obstacle, VehicleState
+from common.schemas import Obstacle, PerceivedObstacles, VehicleState
 from common.vehicle import VehicleProfile
 from common.world import StaticMap, rasterize, rasterize_scenario
 from services.threat.core.assessment import (
@@ -35,6 +35,16 @@ class ThreatState(msgspec.Struct, frozen=True):
 
 
 class ThreatCore:
+    """The `baseline` threat implementation (core/model.py's contract): perceived obstacles stamped where
+    they are, the corridor tested along their constant velocity."""
+
+    name = "baseline"
+    version = "1"
+    model_params: dict = {}
+    model_sha256 = ""
+    frames = 1
+    frame_step_s = 0.0
+
     def __init__(self, static: StaticMap, vehicle: VehicleProfile, spec: TileSpec,
                  params: ThreatParams = ThreatParams()) -> None:
         """`static`: the world rasterized at spec.resolution_m (fleet mode shares one between cores)."""
@@ -79,4 +89,17 @@ class ThreatCore:
             if wall is not None:
                 findings.append(wall)
         result, latch = evaluate(findings, state.v, self.vehicle, self.params, tstate.latch, now_ns)
-        return result, ThreatState(latch=latch, direction=direction)
+        return msgspec.structs.replace(result, direction=direction), ThreatState(latch=latch, direction=direction)
+
+    # -- the rest of the ThreatModel contract ------------------------------------------
+    def initial_state(self) -> ThreatState:
+        return ThreatState()
+
+    def observe(self, mstate: ThreatState, msg: PerceivedObstacles) -> ThreatState:
+        return mstate  # no tracking: each message is taken as it is
+
+    def resume(self, mstate: ThreatState, direction: int) -> ThreatState:
+        return msgspec.structs.replace(mstate, direction=direction)
+
+    def sdf(self, mstate: ThreatState, state: VehicleState, obstacles: list[Obstacle], now_ns: int) -> np.ndarray:
+        return self.tile(state, obstacles)[np.newaxis]
