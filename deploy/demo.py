@@ -38,6 +38,7 @@ from common.schemas import (
 from deploy.descriptor import load_descriptor, override
 from deploy.launcher import Deployment, LaunchError, progress_printer
 from services.mission_manager.node import scenario_mission
+from services.threat import registry as threat_registry
 
 TERMINAL_STATES = {"COMPLETED": "completed", "FAILED": "failed"}
 MISSION_REQUEST_TIMEOUT_S = 10.0
@@ -223,7 +224,8 @@ class DemoRun(NamedTuple):
 
 
 def run_demo(scenario: str, timeout_s: float | None = None, descriptor: str = "default",
-             recordings: Path = Path("recordings"), view: bool = False, console=None) -> DemoRun:
+             recordings: Path = Path("recordings"), view: bool = False, console=None,
+             threat: str | None = None) -> DemoRun:
     """Launch, run the scenario's mission to its end, stop, summarize and draw (raises ConfigError on a bad
     descriptor or scenario). Ctrl-C / SIGTERM end the run with outcome `interrupted`; the signal handlers
     are restored before it returns."""
@@ -231,7 +233,7 @@ def run_demo(scenario: str, timeout_s: float | None = None, descriptor: str = "d
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     console = console or Console(stderr=True)
-    desc = override(load_descriptor(descriptor), scenario=scenario)
+    desc = override(load_descriptor(descriptor), scenario=scenario, threat=threat)
     dep = Deployment(desc, recordings_dir=recordings, on_progress=progress_printer(console))
     sc = dep.scenario
     vehicle = desc.vehicles[0]
@@ -313,11 +315,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--descriptor", default="default", help="deployment descriptor (name or path)")
     p.add_argument("--recordings", type=Path, default=Path("recordings"), help="where runs land")
     p.add_argument("--view", action="store_true", help="serve the run live to Foxglove (steerstack view, port 8765)")
+    p.add_argument("--threat", help="the threat implementation (default: the descriptor's; docs/threat-models.md)")
     args = p.parse_args(argv)
     console = Console(stderr=True)
     logs.configure("warning")
     try:
-        run = run_demo(args.scenario, args.timeout, args.descriptor, args.recordings, args.view, console)
+        if args.threat is not None:
+            threat_registry.get(args.threat)  # an unknown name fails here, listing the known ones
+        run = run_demo(args.scenario, args.timeout, args.descriptor, args.recordings, args.view, console,
+                       threat=args.threat)
     except ConfigError as exc:
         console.print(f"[red]demo: {exc}[/red]")
         return 2

@@ -302,13 +302,22 @@ def load_descriptor(name_or_path: str | Path) -> Descriptor:
     return msgspec.structs.replace(desc, name=desc.name or path.stem, source=str(path.resolve()))
 
 
-def override(desc: Descriptor, *, scenario: str | None = None, vehicles: list[str] | None = None) -> Descriptor:
-    """The descriptor with command-line overrides, validated again (a process may name a dropped vehicle)."""
+def override(desc: Descriptor, *, scenario: str | None = None, vehicles: list[str] | None = None,
+             threat: str | None = None) -> Descriptor:
+    """The descriptor with command-line overrides, validated again (a process may name a dropped vehicle).
+
+    `threat` swaps the threat implementation of every `threat` service process (`--threat NAME`,
+    docs/threat-models.md); a descriptor without one is refused."""
     changes: dict = {}
     if scenario is not None:
         changes["scenario"] = scenario
     if vehicles:
         changes["vehicles"] = list(vehicles)
+    if threat is not None:
+        if not any(p.service_name == "threat" for p in desc.process):
+            raise ConfigError(f"descriptor {desc.name!r} runs no threat service to give --threat {threat}")
+        changes["process"] = [msgspec.structs.replace(p, args=[*_without_threat(p.args), "--threat", threat])
+                              if p.service_name == "threat" else p for p in desc.process]
     if not changes:
         return desc
     try:
@@ -317,3 +326,16 @@ def override(desc: Descriptor, *, scenario: str | None = None, vehicles: list[st
         )
     except (msgspec.ValidationError, ValueError) as exc:
         raise ConfigError(f"descriptor {desc.name!r} with overrides {changes}: {exc}") from None
+
+
+def _without_threat(args: list[str]) -> list[str]:
+    """A process's args without a `--threat NAME` it already had (the override replaces it)."""
+    out, skip = [], False
+    for a in args:
+        if skip:
+            skip = False
+        elif a == "--threat":
+            skip = True
+        elif not a.startswith("--threat="):
+            out.append(a)
+    return out

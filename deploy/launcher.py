@@ -525,6 +525,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", action="append", help="vehicle id (overrides the descriptor's list); repeatable")
     p.add_argument("--host", help="start only this host's router and processes: vehicle | edge, or with [[host]] "
                                   "tables ROLE:NAME, e.g. vehicle:amr1 (docs/deploy.md)")
+    p.add_argument("--threat", help="swap the threat implementation of the descriptor's threat service "
+                                    "(docs/threat-models.md)")
     p.add_argument("--timeout", type=float, help="stop after this many seconds (default: run until Ctrl-C)")
     p.add_argument("--recordings", type=Path, default=Path("recordings"), help="where runs land")
     return p
@@ -554,7 +556,8 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(stderr=True)
     logs.configure("warning")
     try:
-        desc = override(load_descriptor(args.descriptor), scenario=args.scenario, vehicles=args.vehicle)
+        desc = override(load_descriptor(args.descriptor), scenario=args.scenario, vehicles=args.vehicle,
+                        threat=args.threat)
         dep = Deployment(desc, recordings_dir=args.recordings, host=args.host, on_progress=progress_printer(console))
     except ConfigError as exc:
         console.print(f"[red]launch: {exc}[/red]")

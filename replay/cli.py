@@ -71,7 +71,7 @@ def threat_model(args, path: Path, index: RecordingIndex, vehicle: str) -> tuple
         if configs:
             return threat_registry.from_config(configs[0].message, load_scenario(scenario)), ""
         params = load_toml(args.threat_params, ThreatParams) if args.threat_params else ThreatParams()
-        return threat_registry.from_scenario(threat_registry.DEFAULT, load_scenario(scenario), params), ""
+        return threat_registry.from_scenario(args.threat, load_scenario(scenario), params), ""
     except ConfigError as exc:
         return None, str(exc)
 
@@ -167,6 +167,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", action="append", default=[], help="only this vehicle (repeatable; default all)")
     g = p.add_argument_group("--verify")
     g.add_argument("--scenario", help="scenario of the run, for the threat replay (default: the recording's)")
+    g.add_argument("--threat", default=threat_registry.DEFAULT,
+                   help="the threat implementation of a recording without a ThreatConfig (default baseline)")
     g.add_argument("--threat-params", type=Path,
                    help="ThreatParams TOML the threat service ran with (recordings without a ThreatConfig only)")
     g.add_argument("--no-threat", action="store_true", help="replay the local planner only")

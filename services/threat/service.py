@@ -100,7 +100,7 @@ class ThreatService:
         self._loop.stop()
 
     def _tick(self, i: int) -> None:
-        config_due = i % max(1, round(self._rate_hz)) == 0  # 1 Hz, for late joiners and recorders
+        config_due = (i + 1) % max(1, round(self._rate_hz)) == 0  # 1 Hz after the one at start (late joiners)
         for vt in self.vehicles.values():
             try:
                 if config_due:

@@ -1,9 +1,12 @@
-"""Threat wire contract: the real `python -m services.threat` process against a test session.
+"""The threat contract (docs/threat-models.md), run against every registered threat implementation.
 
-The test plays localization (state at 20 Hz) and perception; it checks that
-threat/sdf, threat/assessment and threat/ebrake decode against their schemas
-and follow the inputs, that malformed inputs are dropped with the service
-still running, and that a stale state stops the SDF.
+The real `python -m services.threat --threat NAME` process against a test session that plays
+localization (state at 20 Hz) and perception. For each implementation it checks the keys, rates and
+schemas (threat/sdf, threat/assessment, threat/ebrake, threat/config), the tile's geometry conventions
+on a hand-made world (row 0 north, 1.0 inside obstacles and off the world, the linear fall-off), that
+a stale state gives no tile, the e-brake's rising edge, heartbeat and release (never on stale state),
+and that malformed input is dropped with a log line while the service keeps running. A new
+implementation is done when it passes this file unchanged.
 """
 
 from __future__ import annotations
@@ -23,8 +26,11 @@ from common.schemas import (
     PerceivedObstacles,
     SdfTile,
     ThreatAssessment,
+    ThreatConfig,
     VehicleState,
 )
+from services.threat import registry
+from services.threat.core import ThreatParams
 from tests.bad_messages import cases_for
 from tests.factories import write_contract_scenario
 from tests.service_process import (
@@ -53,6 +59,7 @@ class Localization:
         self.pub = bus.publisher(keys.STATE.for_vehicle(V))
         self.stamp = Stamper(V)
         self.v = 1.5
+        self.x, self.y = 0.0, 0.0
         self.running = threading.Event()
         self.running.set()
         self.sent: list[VehicleState] = []
@@ -63,7 +70,7 @@ class Localization:
     def _run(self) -> None:
         while not self._stop.wait(0.05):
             if self.running.is_set():
-                msg = VehicleState(header=self.stamp.header(), x=0.0, y=0.0, psi=0.0, v=self.v, delta=0.0)
+                msg = VehicleState(header=self.stamp.header(), x=self.x, y=self.y, psi=0.0, v=self.v, delta=0.0)
                 self.pub.put(msg)
                 self.sent.append(msg)
 
@@ -72,21 +79,23 @@ class Localization:
         self._thread.join(timeout=2.0)
 
 
-@pytest.fixture(scope="module")
-def system(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("threat")
+@pytest.fixture(scope="module", params=sorted(registry.implementations()))
+def system(request, tmp_path_factory):
+    tmp = tmp_path_factory.mktemp(f"threat-{request.param}")
     port = free_port()
     bus = listening_bus(port)
-    inbox = {"sdf": Inbox(), "threat": Inbox(), "ebrake": Inbox()}
+    inbox = {"sdf": Inbox(), "threat": Inbox(), "ebrake": Inbox(), "config": Inbox()}
     bus.subscribe(keys.SDF.for_vehicle(V), SdfTile, inbox["sdf"].add)
     bus.subscribe(keys.THREAT.for_vehicle(V), ThreatAssessment, inbox["threat"].add)
     bus.subscribe(keys.EBRAKE.for_vehicle(V), EmergencyBrake, inbox["ebrake"].add)
+    bus.subscribe(keys.THREAT_CONFIG.for_vehicle(V), ThreatConfig, inbox["config"].add)
     log_path = tmp / "stderr.jsonl"
-    proc = start_service("services.threat", V, port, log_path, "--scenario", str(write_contract_scenario(tmp)))
+    proc = start_service("services.threat", V, port, log_path, "--scenario", str(write_contract_scenario(tmp)),
+                         "--threat", request.param)
     loc = Localization(bus)
     perception = bus.publisher(keys.OBSTACLES.for_vehicle(V))
     try:
-        wait_alive(bus, proc, log_path, V, "threat")
+        wait_alive(bus, proc, log_path, V, "threat", timeout_s=60.0)  # an implementation may compile kernels
         yield bus, proc, log_path, inbox, loc, perception
     finally:
         loc.close()
@@ -94,6 +103,17 @@ def system(tmp_path_factory):
             stop_service(proc, log_path)
         finally:
             bus.close()
+
+
+def frames_of(msg: SdfTile) -> np.ndarray:
+    return np.frombuffer(msg.data, dtype=np.float32).reshape(msg.frames, msg.rows, msg.cols)
+
+
+def moved_to(loc: Localization, inbox, x: float, y: float) -> SdfTile:
+    """Put the vehicle at (x, y) and return the first tile centred there."""
+    loc.x, loc.y = x, y
+    return inbox["sdf"].wait_for(lambda m: (m.center_x, m.center_y) == (x, y), since=inbox["sdf"].mark(),
+                                 timeout_s=5.0)
 
 
 def perceive(perception, obstacles) -> None:
@@ -105,8 +125,10 @@ def test_sdf_tile_and_assessment_decode_and_follow_the_state(system):
     perceive(perception, [])
     tile_msg = inbox["sdf"].wait_for()
     assert (tile_msg.rows, tile_msg.cols, tile_msg.resolution_m, tile_msg.dtype) == (100, 100, 0.2, "float32")
-    tile = np.frombuffer(tile_msg.data, dtype=np.float32).reshape(tile_msg.rows, tile_msg.cols)
-    assert tile.min() >= 0.0 and tile.max() <= 1.0
+    assert tile_msg.frames == 1 or tile_msg.frame_step_s > 0.0
+    frames = frames_of(tile_msg)
+    assert frames.min() >= 0.0 and frames.max() <= 1.0
+    tile = frames[0]
     assert tile_msg.state_seq in {s.header.seq for s in loc.sent}
     assert (tile_msg.center_x, tile_msg.center_y) == (0.0, 0.0)
     # The tile spans x, y in [-10, 10]: the yard's polygon (x 10..12) is just off it, the world
@@ -126,7 +148,7 @@ def test_emergency_rises_heartbeats_and_releases(system):
     assert threat.danger and threat.obstacle_id == "ped"
     # The pedestrian is stamped in the tile: rear axle at col 50, the disk centre 3.35 m east.
     sdf = inbox["sdf"].wait_for(lambda m: True, since=inbox["sdf"].mark())
-    tile = np.frombuffer(sdf.data, dtype=np.float32).reshape(sdf.rows, sdf.cols)
+    tile = frames_of(sdf)[0]
     assert tile[49, 50 + int(3.35 / 0.2)] == 1.0
     # A heartbeat every cycle while set: gap-free, one per 10 Hz cycle of the service's own clock.
     inbox["ebrake"].wait_for(lambda m: m.active and m.header.seq >= on.header.seq + 4, since=mark_e, timeout_s=10.0)
@@ -192,3 +214,68 @@ def test_stale_state_stops_the_sdf(system):
     finally:
         loc.running.set()
     inbox["sdf"].wait_for(since=inbox["sdf"].mark())
+
+
+def test_the_config_names_the_implementation_at_start_and_at_1_hz(system):
+    bus, proc, log_path, inbox, loc, perception = system
+    first = inbox["config"].wait_for(timeout_s=5.0)
+    second = inbox["config"].wait_for(lambda m: m.header.seq > first.header.seq, timeout_s=5.0)
+    assert first.implementation == second.implementation and first.implementation in registry.implementations()
+    assert first.vehicle_profile["name"] == "golf_cart"
+    params = registry.params_of(first)  # the parameters it runs with decode as ThreatParams
+    assert isinstance(params, ThreatParams)
+    gap_s = (second.header.stamp_ns - first.header.stamp_ns) / 1e9
+    assert 0.5 <= gap_s <= 2.0, gap_s  # on the service's own clock
+
+
+def test_tiles_come_at_the_declared_10_hz_on_the_services_clock(system):
+    bus, proc, log_path, inbox, loc, perception = system
+    mark = inbox["sdf"].mark()
+    inbox["sdf"].wait_for(since=mark + 10, timeout_s=10.0)
+    stamps = [m.header.stamp_ns for m in inbox["sdf"].items[mark:]]
+    assert 0.05 <= float(np.median(np.diff(stamps))) / 1e9 <= 0.2
+
+
+def test_the_tiles_geometry_on_a_hand_made_world(system):
+    """The yard: a square x 10..12, y 3..5 and world bounds x <= 40 (tests/factories.py CONTRACT_SCENARIO_TOML);
+    tiles 100 x 100 at 0.2 m, inflation 0.5 m; col = floor((x - cx + 10) / 0.2), row = floor((10 - (y - cy)) / 0.2)."""
+    bus, proc, log_path, inbox, loc, perception = system
+    perceive(perception, [])
+    try:
+        tile = frames_of(moved_to(loc, inbox, 8.0, 2.0))[0]
+        assert tile[40, 65] == 1.0  # (11, 4): inside the square, north of the centre: a row above 50
+        assert tile[60, 65] == 0.0  # its mirror south of the centre, (11, -0.1): free
+        # Linear fall-off west of the square: cell centre x = 9.7 lies 0.3 m from the boundary (the raster's
+        # cell edge at 10.0; services/threat/README.md): 1 - 0.3 / 0.5.
+        assert tile[40, 58] == pytest.approx(0.4, abs=1e-6)
+        assert tile[40, 55] == 0.0  # x = 9.1: beyond the inflation
+        edge = frames_of(moved_to(loc, inbox, 35.0, 0.0))[0]
+        assert edge[50, 85] == 1.0 and edge[50, 25] == 0.0  # x = 42 is off the world (x <= 40); x = 30 free
+        # A perceived obstacle in every frame's present: frame 0 has it where it is.
+        mark = inbox["sdf"].mark()
+        perceive(perception, [Obstacle(id="pole", kind="static", x=37.0, y=4.0, radius_m=0.5)])
+        stamped = inbox["sdf"].wait_for(lambda m: m.obstacles_seq >= 0 and frames_of(m)[0][30, 60] == 1.0,
+                                        since=mark, timeout_s=5.0)
+        assert frames_of(stamped)[0][70, 60] == 0.0  # (37, -4): free
+    finally:
+        perceive(perception, [])
+        loc.x, loc.y = 0.0, 0.0
+
+
+def test_a_set_ebrake_is_never_released_on_stale_state(system):
+    bus, proc, log_path, inbox, loc, perception = system
+    mark_e = inbox["ebrake"].mark()
+    perceive(perception, [IN_FRONT])
+    inbox["ebrake"].wait_for(lambda m: m.active, since=mark_e, timeout_s=5.0)
+    loc.running.clear()  # the state goes stale while the brake stands
+    try:
+        time.sleep(0.4)
+        perceive(perception, [])  # the corridor clears, but nothing fresh says where the vehicle is
+        stale_mark = inbox["ebrake"].mark()
+        time.sleep(2.0)  # twice release_clear_s
+        assert not any(not m.active for m in inbox["ebrake"].items[mark_e:])
+        assert inbox["ebrake"].mark() > stale_mark  # the heartbeat goes on while set
+    finally:
+        loc.running.set()
+    off = inbox["ebrake"].wait_for(lambda m: not m.active, since=mark_e, timeout_s=10.0)
+    assert off.active is False
