@@ -4,7 +4,7 @@
 until the vehicle drives its mission again; it returns what happened and how long each step took.
 The tests assert the behaviour; the times are figures, printed by the tests and by
 
-    sudo .venv/bin/python -m tests.distributed.faults     # one site, every service killed in turn
+    sudo .venv/bin/python -m tests.distributed.faults     # one site, every service and router killed in turn
 
 Mission policy decides what a lost peer does to the mission (services/mission_manager README): the
 mission either goes on when the peer returns, or fails, and then the operator starts it again (as
@@ -27,6 +27,9 @@ TERMINAL = ("COMPLETED", "FAILED", "IDLE")
 # safety loop's (the vehicle stops); the simulator last, as it comes back at the scenario's start.
 SERVICES = (("edge", "global_planner"), ("edge", "mission_manager"), ("vehicle", "threat"),
             ("vehicle", "local_planner"), ("vehicle", "vehicle_sim"))
+# The routers too, in the script only (the router tests are in test_partitions.py): with the vehicle's
+# router gone the watcher behind it sees nothing, so no stop time is shown for it.
+ROUTERS = (("vehicle", "router"), ("edge", "router"))
 # Without these the vehicle must stop (the planner publishes a stop, the simulator's watchdog brakes);
 # without the simulator there is no vehicle to watch, it comes back at the start.
 STOPS_VEHICLE = ("threat", "local_planner")
@@ -109,7 +112,7 @@ def main() -> int:
         site = NetnsSite(Path(tmp))
         try:
             site.start()
-            rows = [kill_and_restart(site, host, name) for host, name in SERVICES]
+            rows = [kill_and_restart(site, host, name) for host, name in SERVICES + ROUTERS]
         finally:
             site.close()
     print(table(rows))
