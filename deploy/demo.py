@@ -156,13 +156,6 @@ class Samples:
         with self._lock:
             return self.ground_truth[-1].distance_travelled_m if self.ground_truth else 0.0
 
-    def path_length_m(self) -> float | None:
-        with self._lock:
-            if not self.paths:
-                return None
-            p = max(self.paths.values(), key=lambda p: p.header.stamp_ns)
-        return float(np.hypot(np.diff(p.x), np.diff(p.y)).sum())
-
 
 def make_picture(mcap: Path, png: Path, scenario: str) -> str:
     """Draw the run; returns what to print in the summary (the PNG path or why there is none)."""
@@ -270,9 +263,12 @@ def run_demo(scenario: str, timeout_s: float | None = None, descriptor: str = "d
                     st = samples.state
                     label = "starting" if st is None else f"{st.state} {st.substate}".strip()
                     dist = samples.distance_m()
-                    total = samples.path_length_m()
-                    bar.update(task, description=f"{sc.name}: {label}", total=total, completed=dist,
-                               dist=f"{dist:.1f}" + (f" / {total:.1f} m" if total else " m"))
+                    # The bar is the mission's progress (each task an equal share), the text the distance and
+                    # the task: a route's length says little about a mission of several tasks.
+                    where = f", task {st.task_index + 1}/{st.task_count}" if st is not None and st.task_count > 1 \
+                        and st.task_index >= 0 else ""
+                    bar.update(task, description=f"{sc.name}: {label}", total=1.0,
+                               completed=st.progress if st is not None else 0.0, dist=f"{dist:.1f} m{where}")
                     return st is not None and st.state in TERMINAL_STATES
 
                 ended = dep.wait(until=finished, timeout_s=limit_s, poll_s=0.2)
