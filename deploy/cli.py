@@ -37,6 +37,7 @@ COMMANDS: dict[str, Command] = {
     "view": Command("deploy.view", "show a live deployment or a recording in Foxglove (WebSocket)"),
     "evaluate": Command("benchmarks.evaluate", "closed-loop evaluation over scenarios and seeds"),
     "generate": Command("worlds.generate", "write seeded, checked scenario files of a world family"),
+    "train": Command("services.threat.predictive.train", "train a learned model from recordings: train threat MCAP... --out NPZ"),
 }
 
 
