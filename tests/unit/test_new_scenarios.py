@@ -39,7 +39,6 @@ KNOWN_FAILURES = {
                           "position alone (cusp_tolerance_m) 0.9 rad off its heading: no_feasible_trajectory",
     "eval_field_coverage": "fishtail reverse leg: the tractor leaves the cusp with its steering on the wrong lock "
                            "(7 s to swing at the reverse steering rate) and falls 1.6 m off the turn: off_route",
-    "eval_blocked_corridor": "the replan from the stop before the pallets spends hybrid_astar's max_expansions",
 }
 
 

@@ -53,6 +53,14 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # hybrid_astar: cost factor of reversing, and the cost (m) of each change of direction.
     reverse_penalty: Annotated[float, Meta(ge=1.0, le=10.0)] = 1.5
     direction_change_penalty_m: Annotated[float, Meta(ge=0.0, le=100.0)] = 3.0
+    # hybrid_astar: a footprint nearer the world than this costs extra per metre, rising linearly to
+    # `clearance_cost` at the nearest the search may go, so a route keeps a margin the local planner can
+    # track where there is room (bounded: a tight bay still costs at most 1 + clearance_cost per metre).
+    preferred_clearance_m: Annotated[float, Meta(ge=0.0, le=5.0)] = 0.5
+    clearance_cost: Annotated[float, Meta(ge=0.0, le=10.0)] = 1.0
+    # hybrid_astar: the last waypoint is approached along a straight this long (forward, else in reverse)
+    # when it is clear and the leg is longer than twice it, so the vehicle arrives settled on its heading.
+    final_straight_m: Annotated[float, Meta(ge=0.0, le=20.0)] = 1.0
 
 
 class PlanError(ValueError):

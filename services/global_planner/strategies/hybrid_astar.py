@@ -59,8 +59,9 @@ from common.world import StaticMap
 from services.global_planner.footprint import footprint_clearance, outline_samples
 from services.global_planner.strategies import reeds_shepp
 from services.global_planner.strategies.base import DensePath, PlanError, PlannerParams, StrategyInput
-from services.global_planner.strategies.grid_search import cost_to_go, rows_free, rows_free_at
+from services.global_planner.strategies.grid_search import cost_to_go, rows_free, rows_worst, rows_worst_at
 from services.global_planner.strategies.pieces import Piece, densify, sample_poses, total_length, wrap
+from services.global_planner.strategies.reached import first_unreached
 from services.global_planner.validate import validation_resolution
 
 NAME = "hybrid_astar"
@@ -83,11 +84,13 @@ class Context:
 
     static: StaticMap
     free: np.ndarray  # cells an outline point may occupy (clearance >= margin)
+    proximity: np.ndarray  # per cell: 0 (clearance >= preferred) .. 1 (the nearest `free` allows); inf off `free`
     outline: np.ndarray  # (n, 2) footprint outline points, rear-axle frame
     radius: float  # the search's turning radius
     n_bins: int
     step: float  # primitive length
-    coarse_free: np.ndarray  # heuristic grid: a disk of the inscribed radius fits
+    coarse_cost: np.ndarray  # heuristic grid: cost per metre (1 + the proximity estimate); inf where no disk
+    # of the inscribed radius fits
     coarse_cell: float
     coarse_west: float
     coarse_north: float
@@ -99,7 +102,12 @@ def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> Context:
     static = world.raster(res)
     outline = outline_samples(vehicle, res)
     radius = vehicle.min_turn_radius_m * params.search_turn_radius_margin
-    free = static.distance_m - math.sqrt(0.5) * res >= params.clearance_margin_m + check_slack(outline, res, radius)
+    clear = static.distance_m - math.sqrt(0.5) * res
+    nearest = params.clearance_margin_m + check_slack(outline, res, radius)
+    free = clear >= nearest
+    span = params.preferred_clearance_m - nearest
+    proximity = np.clip((params.preferred_clearance_m - clear) / span, 0.0, 1.0) if span > 0 else np.zeros(clear.shape)
+    proximity = np.where(free, proximity, np.inf)
     step_wanted = max(2.0 * res, 0.1)
     n_bins = int(min(max(round(2 * math.pi * radius / step_wanted), 16), 72))
     step = radius * 2 * math.pi / n_bins
@@ -114,8 +122,13 @@ def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> Context:
     inscribed = min(vehicle.width_m / 2, vehicle.rear_overhang_m, vehicle.front_m)
     slack = cell * math.sqrt(0.5) + res * math.sqrt(2.0)  # a relaxation: never blocks a pose the search allows
     coarse_free = dist >= inscribed + params.clearance_margin_m - slack
-    return Context(static=static, free=free, outline=outline, radius=radius, n_bins=n_bins, step=step,
-                   coarse_free=coarse_free, coarse_cell=cell, coarse_west=static.west_x,
+    # The proximity the search will pay, estimated from the half-width (the side of the body passes the
+    # nearest obstacle in a gap); inadmissible by at most the overhang behind the axle, like the weight.
+    coarse_clear = dist - math.sqrt(0.5) * res - vehicle.width_m / 2
+    coarse_near = np.clip((params.preferred_clearance_m - coarse_clear) / span, 0.0, 1.0) if span > 0 else 0.0
+    coarse_cost = np.where(coarse_free, 1.0 + params.clearance_cost * coarse_near, np.inf)
+    return Context(static=static, free=free, proximity=proximity, outline=outline, radius=radius, n_bins=n_bins, step=step,
+                   coarse_cost=coarse_cost, coarse_cell=cell, coarse_west=static.west_x,
                    coarse_north=static.north_y, can_reverse=vehicle.max_reverse_speed_mps > 0.0)
 
 
@@ -150,13 +163,22 @@ def plan(inp: StrategyInput) -> DensePath:
     pose = (inp.start.x, inp.start.y, inp.start.psi)
     pieces: list[Piece] = []
     stats = {"expanded_nodes": 0.0, "analytic_attempts": 0.0}
-    for i, w in enumerate(inp.waypoints):
+    last = len(inp.waypoints) - 1
+    first = first_unreached(pose[:2], [(w.x, w.y) for w in inp.waypoints], inp.params.waypoint_reached_m)
+    for i in range(first, last + 1):
+        w = inp.waypoints[i]
         psi = w.psi if w.psi is not None else math.atan2(w.y - pose[1], w.x - pose[0])
         goal = (w.x, w.y, psi)
         if math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < 1e-6 and abs(wrap(goal[2] - pose[2])) < 1e-6:
             continue
-        leg = _Leg(ctx, inp, pose, goal, f"waypoints[{i}]", stats)
-        pieces += leg.smooth(leg.search())
+        straight = _Checks(ctx, inp).final_straight(pose, goal) if i == last else None
+        if straight is None:
+            leg = _Leg(ctx, inp, pose, goal, f"waypoints[{i}]", stats)
+            pieces += leg.smooth(leg.search())
+        else:
+            leg = _Leg(ctx, inp, pose, (straight.x, straight.y, straight.psi),
+                       f"the start of the straight to waypoints[{i}]", stats)
+            pieces += leg.smooth(leg.search()) + [straight]
         pose = goal
     if not pieces:
         raise PlanError("every waypoint is the start pose: nothing to plan")
@@ -166,13 +188,85 @@ def plan(inp: StrategyInput) -> DensePath:
     return out
 
 
-class _Leg:
+class _Checks:
+    """Collision and proximity checks of poses and pieces against one request's world and avoid regions."""
+
+    backward = False  # a search grown from its goal costs its primitives in reverse (_Leg)
+
+    def __init__(self, ctx: Context, inp: StrategyInput) -> None:
+        self.ctx, self.inp = ctx, inp
+        self.avoid = np.array([(r.x, r.y, r.radius_m) for r in inp.avoid], dtype=float).reshape(-1, 3)
+
+    def final_straight(self, start, goal) -> Piece | None:
+        """The straight into the goal along its heading (forward first, else in reverse), `final_straight_m`
+        long, when it and the pose it starts from are clear and the leg is long enough to need one: a path
+        that turns in its last few centimetres arrives off its heading (the local planner completes on
+        position)."""
+        a = self.inp.params.final_straight_m
+        if a <= 0.0 or math.hypot(goal[0] - start[0], goal[1] - start[1]) <= 2.0 * a:
+            return None
+        for d in (1, -1) if self.ctx.can_reverse else (1,):
+            piece = Piece(goal[0] - d * a * math.cos(goal[2]), goal[1] - d * a * math.sin(goal[2]), goal[2],
+                          a, 0.0, d)
+            if self.pieces_clear([piece]):
+                return piece
+        return None
+
+    def _axle_clear(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        if not len(self.avoid):
+            return np.ones(np.shape(x), dtype=bool)
+        ok = np.ones(np.shape(x), dtype=bool)
+        for ax, ay, r in self.avoid:
+            ok &= (x - ax) ** 2 + (y - ay) ** 2 >= r * r
+        return ok
+
+    def _outline_at(self, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(poses, outline points) arrays of the outline's world points."""
+        ox, oy = self.ctx.outline[:, 0], self.ctx.outline[:, 1]
+        c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
+        return (np.ascontiguousarray(x[:, None] + c * ox - s * oy, dtype=float),
+                np.ascontiguousarray(y[:, None] + s * ox + c * oy, dtype=float))
+
+    def poses_clear(self, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> bool:
+        if not self._axle_clear(x, y).all():
+            return False
+        px, py = self._outline_at(x, y, psi)
+        s = self.ctx.static
+        return bool(rows_free(self.ctx.free, s.west_x, s.north_y, s.resolution_m,
+                              px.reshape(1, -1), py.reshape(1, -1))[0])
+
+    def pieces_clear(self, pieces: list[Piece]) -> bool:
+        return self.pieces_cost(pieces) < math.inf
+
+    def pieces_cost(self, pieces: list[Piece]) -> float:
+        """What the search would pay for the pieces (length, x reverse_penalty in reverse, the cusps, the
+        proximity cost per metre), inf when they are not clear."""
+        # Coarse first: most candidate connections hit something, and a few poses show it.
+        x, y, psi = sample_poses(pieces, max(0.5, 4 * self.ctx.static.resolution_m))
+        if not self.poses_clear(x, y, psi):
+            return math.inf
+        p, s = self.inp.params, self.ctx.static
+        cost = p.direction_change_penalty_m * sum(a.direction != b.direction for a, b in zip(pieces, pieces[1:]))
+        for q in pieces:
+            x, y, psi = sample_poses([q], s.resolution_m)
+            if not self._axle_clear(x, y).all():
+                return math.inf
+            px, py = self._outline_at(x, y, psi)
+            near = rows_worst(self.ctx.proximity, s.west_x, s.north_y, s.resolution_m, px, py)
+            if not np.isfinite(near).all():
+                return math.inf
+            factor = p.reverse_penalty if (q.direction < 0) != self.backward else 1.0
+            cost += q.length * (factor + p.clearance_cost * float(near.mean()))
+        return cost
+
+
+class _Leg(_Checks):
     """One search from a pose to a goal pose."""
 
     def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict) -> None:
-        self.ctx, self.inp, self.stats = ctx, inp, stats
+        super().__init__(ctx, inp)
+        self.stats = stats
         self.goal_name, self.real_goal = goal_name, goal
-        self.avoid = np.array([(r.x, r.y, r.radius_m) for r in inp.avoid], dtype=float).reshape(-1, 3)
         self._check_pose("start", start)
         self._check_pose(goal_name, goal)
         # Search from the end boxed in by the world: the hard manoeuvre is near it, and the analytic
@@ -213,35 +307,6 @@ class _Leg:
         disk = gx ** 2 + gy ** 2 <= v.length_m ** 2
         return float(st.occupied_at(cx + gx[disk], cy + gy[disk]).mean())
 
-    def _axle_clear(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        if not len(self.avoid):
-            return np.ones(np.shape(x), dtype=bool)
-        ok = np.ones(np.shape(x), dtype=bool)
-        for ax, ay, r in self.avoid:
-            ok &= (x - ax) ** 2 + (y - ay) ** 2 >= r * r
-        return ok
-
-    def _points_free(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Per row of (k, m) point arrays: all on the free map."""
-        s = self.ctx.static
-        return rows_free(self.ctx.free, s.west_x, s.north_y, s.resolution_m,
-                         np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(y, dtype=float))
-
-    def poses_clear(self, x: np.ndarray, y: np.ndarray, psi: np.ndarray) -> bool:
-        ox, oy = self.ctx.outline[:, 0], self.ctx.outline[:, 1]
-        c, s = np.cos(psi)[:, None], np.sin(psi)[:, None]
-        px = x[:, None] + c * ox - s * oy
-        py = y[:, None] + s * ox + c * oy
-        return bool(self._axle_clear(x, y).all() and self._points_free(px.reshape(1, -1), py.reshape(1, -1))[0])
-
-    def pieces_clear(self, pieces: list[Piece]) -> bool:
-        # Coarse first: most candidate connections hit something, and a few poses show it.
-        x, y, psi = sample_poses(pieces, max(0.5, 4 * self.ctx.static.resolution_m))
-        if not self.poses_clear(x, y, psi):
-            return False
-        x, y, psi = sample_poses(pieces, self.ctx.static.resolution_m)
-        return self.poses_clear(x, y, psi)
-
     # -- heuristic -----------------------------------------------------------------------------
     def _coarse_cell(self, x, y):
         c = self.ctx
@@ -251,20 +316,21 @@ class _Leg:
 
     def _heuristic_grid(self) -> np.ndarray:
         c = self.ctx
-        free = c.coarse_free.copy()
-        rows, cols = free.shape
+        cost = c.coarse_cost.copy()
+        rows, cols = cost.shape
         if len(self.avoid):
             xs = c.coarse_west + (np.arange(cols) + 0.5) * c.coarse_cell
             ys = c.coarse_north - (np.arange(rows) + 0.5) * c.coarse_cell
             for ax, ay, r in self.avoid:
                 inner = max(r - c.coarse_cell * math.sqrt(0.5), 0.0)
-                free &= (xs[None, :] - ax) ** 2 + (ys[:, None] - ay) ** 2 >= inner * inner
+                cost[(xs[None, :] - ax) ** 2 + (ys[:, None] - ay) ** 2 < inner * inner] = np.inf
         gr, gc = (int(v) for v in self._coarse_cell(self.goal[0], self.goal[1]))
         sr, sc = (int(v) for v in self._coarse_cell(self.start[0], self.start[1]))
         if not (0 <= gr < rows and 0 <= gc < cols and 0 <= sr < rows and 0 <= sc < cols):
             raise PlanError(f"{self.goal_name} or the start lies outside the world's bounds")
-        free[gr, gc] = free[sr, sc] = True  # both poses were checked exactly
-        grid = cost_to_go(free, gr, gc, c.coarse_cell)
+        for r_, c_ in ((gr, gc), (sr, sc)):  # both poses were checked exactly
+            cost[r_, c_] = min(cost[r_, c_], 1.0 + self.inp.params.clearance_cost)
+        grid = cost_to_go(cost, gr, gc, c.coarse_cell)
         if not math.isfinite(grid[sr, sc]):
             g = self.real_goal
             raise PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}) is unreachable: no way round "
@@ -306,7 +372,8 @@ class _Leg:
         cent_x, cent_y = np.ascontiguousarray(cent_x), np.ascontiguousarray(cent_y)
         end_dx, end_dy = rel[:, :, 0, -1].tolist(), rel[:, :, 1, -1].tolist()  # python floats: a faster loop
         bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
-        free, st = c.free, c.static
+        proximity, st = c.proximity, c.static
+        near_cost = p.clearance_cost * step
         h_grid, h_rows, h_cols = self.h_grid, self.h_grid.shape[0], self.h_grid.shape[1]
         gx, gy, hc, hw, hn_ = self.goal[0], self.goal[1], c.coarse_cell, c.coarse_west, c.coarse_north
 
@@ -331,6 +398,7 @@ class _Leg:
         prim_cost = [step * (p.reverse_penalty if (d < 0) != self.backward else 1.0)
                      + (_STEER_COST * step if curv else 0.0)
                      for curv, d in prims]
+        real_reverse = [(d < 0) != self.backward for _, d in prims]
         xs, ys, bins, dirs, curvs, parents = [self.start[0]], [self.start[1]], [0], [0], [0.0], [-1]
         g_of = [0.0]
         cell = c.coarse_cell
@@ -358,7 +426,8 @@ class _Leg:
                 if tail is not None:
                     self.stats["expanded_nodes"] += expanded
                     return self._chain(node, xs, ys, bins, dirs, curvs, parents, thetas) + tail
-            ok = rows_free_at(free, st.west_x, st.north_y, st.resolution_m, x, y, cent_x[b], cent_y[b])
+            near = rows_worst_at(proximity, st.west_x, st.north_y, st.resolution_m, x, y, cent_x[b], cent_y[b])
+            ok = near < math.inf
             if len(self.avoid):
                 ok &= self._axle_clear(x + rel[b, :, 0], y + rel[b, :, 1]).all(axis=1)
             for j in np.flatnonzero(ok).tolist():
@@ -368,7 +437,7 @@ class _Leg:
                 nkey = (int(math.floor(nx / cell)), int(math.floor(ny / cell)), nb)
                 if nkey in closed:
                     continue
-                g = g_of[node] + prim_cost[j]
+                g = g_of[node] + prim_cost[j] + near_cost * near[j]
                 if dirs[node] != 0 and dirs[node] != d:
                     g += p.direction_change_penalty_m
                 if curvs[node] != curv and dirs[node] != 0:
@@ -378,6 +447,10 @@ class _Leg:
                 hn = h(nx, ny, float(thetas[nb]))
                 if hn == math.inf:
                     continue
+                f = g + _H_WEIGHT * hn
+                if real_reverse[j]:
+                    # Reversing on: all the way costs reverse_penalty per metre, else a cusp and forward.
+                    f += min(hn * (p.reverse_penalty - 1.0), p.direction_change_penalty_m)
                 best[nkey] = g
                 xs.append(nx)
                 ys.append(ny)
@@ -386,7 +459,7 @@ class _Leg:
                 curvs.append(curv)
                 parents.append(node)
                 g_of.append(g)
-                heapq.heappush(heap, (g + _H_WEIGHT * hn, counter, len(xs) - 1))
+                heapq.heappush(heap, (f, counter, len(xs) - 1))
                 counter += 1
         self._give_up(expanded, "every pose reachable from the start was searched", unreachable=True)
 
@@ -409,15 +482,10 @@ class _Leg:
                 break  # shortest first: the rest are longer still
             if _has_stub(pieces, self.ctx.step):
                 continue
-            cost = self._cost(pieces)
-            if cost < best_cost and self.pieces_clear(pieces):
+            cost = self.pieces_cost(pieces)
+            if cost < best_cost:
                 best, best_cost = pieces, cost
         return best
-
-    def _cost(self, pieces: list[Piece]) -> float:
-        p = self.inp.params
-        cost = sum(q.length * (p.reverse_penalty if (q.direction < 0) != self.backward else 1.0) for q in pieces)
-        return cost + p.direction_change_penalty_m * sum(a.direction != b.direction for a, b in zip(pieces, pieces[1:]))
 
     def _chain(self, node, xs, ys, bins, dirs, curvs, parents, thetas) -> list[Piece]:
         out = []
@@ -443,6 +511,7 @@ class _Leg:
     def _shortcut(self, run: list[Piece]) -> list[Piece]:
         d = run[0].direction
         poses = [(p.x, p.y, p.psi) for p in run] + [run[-1].end()]
+        costs = [self.pieces_cost([q]) for q in run]
         out: list[Piece] = []
         i, n = 0, len(run)
         while i < n:
@@ -450,10 +519,9 @@ class _Leg:
             gap = n - i
             while gap >= 2 and not self.inp.out_of_time():
                 j = i + gap
-                original = total_length(run[i:j])
+                original = sum(costs[i:j])
                 for cand in reeds_shepp.connections(poses[i], poses[j], self.ctx.radius, limit=3):
-                    if all(p.direction == d for p in cand) and total_length(cand) < original - 1e-6 \
-                            and self.pieces_clear(cand):
+                    if all(p.direction == d for p in cand) and self.pieces_cost(cand) < original - 1e-6:
                         out += cand
                         i, replaced = j, True
                         break

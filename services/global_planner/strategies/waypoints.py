@@ -17,7 +17,8 @@ is the path's signed curvature along the travel direction (d psi / ds, left
 positive), so the steering curvature tan(delta) / wheelbase is direction x kappa.
 Waypoint headings (`Pose2D.psi`) are not used by this strategy. Leading
 waypoints the start has already reached (within `waypoint_reached_m`, or
-passed along the next leg) are dropped, the last one never.
+passed along the next leg) are dropped, the last one never (reached.py, the
+rule hybrid_astar uses too).
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ import math
 from dataclasses import dataclass
 
 from services.global_planner.strategies.base import DensePath, PlanError, StrategyInput
+from services.global_planner.strategies.reached import first_unreached
+from services.global_planner.strategies.reached import reached as _reached  # noqa: F401  (tests/unit/test_waypoints_start.py)
 
 NAME = "waypoints"
 _EPS = 1e-9
@@ -59,8 +62,9 @@ def plan(inp: StrategyInput) -> DensePath:
             continue
         kept_pts.append(pts[i])
         kept_dirs.append(dirs[i])
-    while len(kept_pts) > 2 and _reached(kept_pts[0], kept_pts[1], kept_pts[2], inp.params.waypoint_reached_m):
-        del kept_pts[1], kept_dirs[1]
+    if len(kept_pts) > 2:
+        first_kept = 1 + first_unreached(kept_pts[0], kept_pts[1:], inp.params.waypoint_reached_m)
+        kept_pts, kept_dirs = kept_pts[:1] + kept_pts[first_kept:], kept_dirs[:1] + kept_dirs[first_kept:]
     if len(kept_pts) < 2:
         raise PlanError("every waypoint coincides with the start: nothing to plan")
     r_min = inp.vehicle.min_turn_radius_m
@@ -79,25 +83,6 @@ def plan(inp: StrategyInput) -> DensePath:
         segment_id += 1
         first = last + 1
     return out
-
-
-def _reached(start: tuple[float, float], first: tuple[float, float], second: tuple[float, float],
-             radius_m: float) -> bool:
-    """Whether the start has already reached `first` (a waypoint that is not the last): it lies within
-    `radius_m` of it, or it is past it along the leg to `second` and within `radius_m` of that leg's line.
-    Planning back to it would open the path with a reversal: a vehicle 6 cm past its first waypoint got a
-    stub behind it, and the reversal's fillet took the whole next leg, leaving a 0.9 m radius at a real
-    corner the truck could not drive (docs/design.md, "Global planner", a plan starts where the vehicle is)."""
-    dx, dy = start[0] - first[0], start[1] - first[1]
-    if math.hypot(dx, dy) < radius_m:
-        return True
-    lx, ly = second[0] - first[0], second[1] - first[1]
-    length = math.hypot(lx, ly)
-    if length == 0.0:
-        return False
-    along = (dx * lx + dy * ly) / length
-    across = abs(dx * ly - dy * lx) / length
-    return 0.0 < along < length and across < radius_m
 
 
 def _segment_pieces(pts: list[tuple[float, float]], r_want: float, r_min: float,
