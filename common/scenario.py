@@ -152,8 +152,24 @@ def _check_waypoints(waypoints: list[list[float]], directions: list[int], where:
             raise ValueError(f"directions[{i}]={d} must be +1 or -1")
 
 
+class ActorStop(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """An actor comes to rest at path point `at` (an inner point), waits `pause_s`, then goes on."""
+
+    at: Annotated[int, Meta(ge=1)]  # index into the actor's path
+    pause_s: Annotated[float, Meta(ge=0.0, le=3600.0)] = 0.0
+
+
+LegSpeed = Annotated[float, Meta(gt=0.0, le=30.0)]
+Rate = Annotated[float, Meta(gt=0.0, le=20.0)]
+
+
 class Actor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    """A scripted dynamic actor moving along `path` at `speed_mps` from `start_time_s`."""
+    """A scripted dynamic actor moving along `path` at `speed_mps` from `start_time_s`.
+
+    Motion beyond one constant speed (services/vehicle_sim/actors.py): `speeds_mps` one per leg,
+    `accel_mps2` / `decel_mps2` to reach a new speed smoothly (None: at once), `stops` to rest and pause
+    at inner points; with `decel_mps2` the actor also comes smoothly to rest at the end of its path.
+    """
 
     id: str
     kind: Literal["pedestrian", "vehicle", "animal", "other"]
@@ -167,10 +183,27 @@ class Actor(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # Also hold the actor until the true vehicle footprint comes within this distance of it
     # (m), so a crossing happens in front of the vehicle however long the stack took to start.
     trigger_distance_m: Annotated[float, Meta(gt=0.0, le=100.0)] | None = None
+    speeds_mps: list[LegSpeed] = []  # one per leg (path[i] to path[i + 1]); [] = speed_mps on every leg
+    accel_mps2: Rate | None = None  # speed rises at this rate (from rest, to a faster leg); None: at once
+    decel_mps2: Rate | None = None  # speed falls at this rate, ahead of a slower leg, a stop, the end; None: at once
+    stops: list[ActorStop] = []
 
     def __post_init__(self) -> None:
         if len(self.path) < 1:
             raise ValueError(f"actor {self.id!r}: path needs at least one point")
+        legs = len(self.path) - 1 + (1 if self.loop and len(self.path) > 1 else 0)
+        if self.speeds_mps and len(self.speeds_mps) != legs:
+            raise ValueError(f"actor {self.id!r}: speeds_mps has {len(self.speeds_mps)} entries, the path has "
+                             f"{legs} legs (one speed per leg)")
+        if self.loop and (self.accel_mps2 is not None or self.decel_mps2 is not None or self.stops):
+            raise ValueError(f"actor {self.id!r}: accel_mps2, decel_mps2 and stops are not allowed with loop = true")
+        last = 0
+        for i, stop in enumerate(self.stops):
+            if not last < stop.at <= len(self.path) - 2:
+                raise ValueError(f"actor {self.id!r}: stops[{i}].at = {stop.at} out of range: an inner path point "
+                                 f"after the previous stop, {last + 1}..{len(self.path) - 2} (the path's end is "
+                                 "always a stop)")
+            last = stop.at
 
 
 class Noise(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -188,6 +221,10 @@ class Noise(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 class Perception(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     range_m: Annotated[float, Meta(gt=0.0, le=200.0)] = 20.0
     rate_hz: Annotated[float, Meta(gt=0.0, le=50.0)] = 10.0
+    # An actor hidden behind the static world (no line of sight from the sensor) is not perceived.
+    occlusion: bool = False
+    # The sensor sits this far ahead of the rear axle along the heading (m): range and line of sight start there.
+    sensor_forward_m: Annotated[float, Meta(ge=-20.0, le=20.0)] = 0.0
 
 
 NonNeg = Annotated[float, Meta(ge=0.0)]

@@ -8,7 +8,7 @@ construction. Usage (an evaluator, the service shell)::
     sim.apply_trajectory(trajectory, now_s)   # whenever a Trajectory arrives
     sim.step(0.02, now_s)                     # 50 Hz
     sim.localization()  -> Pose               # noisy, as published on localization/state
-    sim.perception()    -> list[Obstacle]     # actors in range, noisy
+    sim.perception()    -> list[Obstacle]     # actors in range (and in sight), noisy
     sim.ground_truth()  -> Truth              # exact, for evaluation
 
 Controller (docs/paper-readings.md, "Inputs and outputs (I)"): point 0 of the latest trajectory is
@@ -33,6 +33,7 @@ from common.vehicle import VehicleProfile
 from services.vehicle_sim import collision
 from services.vehicle_sim.actors import YIELD_GAP_M, ActorTrack, build_tracks
 from services.vehicle_sim.noise import LocalizationNoise, perception_error
+from services.vehicle_sim.occlusion import LineOfSight
 from services.vehicle_sim.plant import PlantState, step_plant, wrap_angle
 from services.vehicle_sim.true_world import GridCells, TrueWorld
 
@@ -99,6 +100,7 @@ class VehicleSim:
             g = scenario.world.grid
             grid = GridCells(occupied, g.resolution_m, g.origin)
         self.world = TrueWorld(scenario.world, grid)
+        self._sight = LineOfSight(self.world) if scenario.perception.occlusion else None
         collision.warm_up()
         self._corners = np.asarray(self.profile.footprint_corners(), dtype=float)
 
@@ -221,13 +223,24 @@ class VehicleSim:
             delta=s.delta,
         )
 
+    def sensor_position(self) -> tuple[float, float]:
+        """Where the perception sensor is now: `perception.sensor_forward_m` ahead of the true rear axle."""
+        s, ahead = self.state, self.scenario.perception.sensor_forward_m
+        if ahead == 0.0:
+            return s.x, s.y
+        return s.x + ahead * math.cos(s.psi), s.y + ahead * math.sin(s.psi)
+
     def perception(self) -> list[Obstacle]:
-        """Actors whose disk comes within the sensor range of the rear axle, in the world frame, noisy."""
-        s, bias = self.state, self.noise.bias
+        """Actors whose disk comes within the sensor range, and with `perception.occlusion` that the sensor can
+        see past the static world (services/vehicle_sim/occlusion.py), in the world frame, noisy."""
+        bias, spec = self.noise.bias, self.scenario.perception
+        sx, sy = self.sensor_position()
         out = []
         for track in self.tracks:
             a, p = track.actor, track.pose(self.now_s)
-            if math.hypot(p.x - s.x, p.y - s.y) - a.radius_m > self.scenario.perception.range_m:
+            if math.hypot(p.x - sx, p.y - sy) - a.radius_m > spec.range_m:
+                continue
+            if self._sight is not None and not self._sight.visible((sx, sy), p.x, p.y, a.radius_m):
                 continue
             ex, ey = perception_error(self.scenario.noise, self._perception_rng)
             out.append(
