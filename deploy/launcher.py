@@ -336,6 +336,8 @@ class Deployment:
         args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
         if self.scenario is not None:
             args += ["--scenario", self.scenario.source]
+        if proc.service_name == "mission_manager":
+            args += ["--state-dir", str(self.run_dir / "state")]  # a restart within the run resumes its mission
         if proc.service_name == "recorder":
             out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")
             self.recordings[name or proc.name] = out

@@ -14,6 +14,9 @@ import argparse
 import queue
 import threading
 import time
+from pathlib import Path
+
+import msgspec
 
 from common import keys, logs
 from common.bus import Bus
@@ -33,9 +36,11 @@ from common.schemas import (
 from services.mission_manager.core import (
     Event,
     MissionParams,
+    MissionFsm,
     PeerChange,
     PlanResult,
     RequestPlan,
+    Restored,
     Tick,
 )
 from services.mission_manager.node import MissionNode, plan_request, plan_result, scenario_mission
@@ -51,13 +56,65 @@ def add_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         action="store_true",
         help="start the scenario's mission once the vehicle state and the global planner are seen",
     )
+    parser.add_argument(
+        "--state-dir", type=Path,
+        help="keep each vehicle's mission state here; a restarted mission manager resumes from it "
+             "(steerstack launch gives its run directory)",
+    )
     return parser
+
+
+class Snapshot(msgspec.Struct, frozen=True):
+    """What a mission manager keeps on disk to resume after a restart (README, "Restarts")."""
+
+    vehicle: str
+    saved_at_s: float  # time.monotonic() of the process that saved it
+    fsm: MissionFsm
+
+
+class SnapshotFile:
+    """One vehicle's snapshot file: written atomically on a change of state (at most 1 Hz for progress)."""
+
+    MIN_INTERVAL_S = 1.0
+
+    def __init__(self, path: Path, vehicle: str, log) -> None:
+        self.path, self.vehicle, self.log = path, vehicle, log
+        self._last: tuple | None = None
+        self._last_s = -float("inf")
+
+    def load(self) -> Snapshot | None:
+        if not self.path.exists():
+            return None
+        try:
+            snap = msgspec.json.decode(self.path.read_bytes(), type=Snapshot)
+        except (OSError, msgspec.DecodeError, msgspec.ValidationError) as exc:
+            self.log.warning("snapshot_unreadable", path=str(self.path), error=str(exc))  # start fresh
+            return None
+        if snap.vehicle != self.vehicle:
+            self.log.warning("snapshot_other_vehicle", path=str(self.path), vehicle=snap.vehicle)
+            return None
+        return snap
+
+    def save(self, fsm: MissionFsm, now_s: float) -> None:
+        key = (fsm.state, fsm.phase, fsm.direction, fsm.transitions_taken, fsm.task_index, fsm.loaded,
+               fsm.route.route_id if fsm.route else "")
+        if key == self._last and now_s - self._last_s < self.MIN_INTERVAL_S:
+            return
+        tmp = self.path.with_suffix(".tmp")
+        try:
+            tmp.write_bytes(msgspec.json.encode(Snapshot(self.vehicle, now_s, fsm)))
+            tmp.replace(self.path)  # atomic: a crash mid-write leaves the previous snapshot
+        except OSError as exc:
+            self.log.warning("snapshot_not_saved", path=str(self.path), error=str(exc))
+            return
+        self._last, self._last_s = key, now_s
 
 
 class VehicleMission:
     """One vehicle's MissionNode, its publishers and its plan worker. `handle` is the only way in."""
 
-    def __init__(self, bus: Bus, vehicle: str, params: MissionParams, autostart: MissionRequest | None) -> None:
+    def __init__(self, bus: Bus, vehicle: str, params: MissionParams, autostart: MissionRequest | None,
+                 state_dir: Path | None = None) -> None:
         self.bus = bus
         self.vehicle = vehicle
         self.params = params
@@ -71,6 +128,7 @@ class VehicleMission:
         self._worker = threading.Thread(target=self._plan_worker, name=f"{NAME}-plan-{vehicle}", daemon=True)
         self._pubs = {PlannerCommand: bus.publisher(keys.PLANNER_COMMAND.for_vehicle(vehicle)),
                       MissionState: bus.publisher(keys.MISSION_STATE.for_vehicle(vehicle))}
+        self.snapshots = SnapshotFile(state_dir / f"mission-{vehicle}.json", vehicle, self.log) if state_dir else None
 
     @property
     def fsm(self):
@@ -80,6 +138,13 @@ class VehicleMission:
     def start(self) -> None:
         v = self.vehicle
         self._worker.start()
+        snap = self.snapshots.load() if self.snapshots is not None else None
+        if snap is not None:
+            self.handle(Restored(snapshot=snap.fsm, saved_at_s=snap.saved_at_s))
+            self.log.info("restored", state=self.fsm.state, mission_id=snap.fsm.mission.mission_id
+                          if snap.fsm.mission else "", saved_state=snap.fsm.state)
+            if self.fsm.mission is not None:
+                self.autostart = None  # the resumed mission wins over the scenario's
         self.bus.subscribe(keys.PLANNER_STATUS.for_vehicle(v), PlannerStatus, self.handle)
         self.bus.subscribe(keys.EBRAKE.for_vehicle(v), EmergencyBrake, self.handle)
         self.bus.subscribe(keys.STATE.for_vehicle(v), VehicleState, self._on_vehicle_state)
@@ -101,6 +166,8 @@ class VehicleMission:
             self._publish(out.messages)
             for job in out.plans:
                 self._plans.put(job)
+            if self.snapshots is not None:
+                self.snapshots.save(self.node.fsm, time.monotonic())
         return out.reply
 
     def tick(self) -> None:
@@ -189,4 +256,9 @@ def build(bus: Bus, args: argparse.Namespace, params: MissionParams) -> MissionM
         if args.scenario is None:
             raise ConfigError("--autostart needs --scenario")
         autostart = scenario_mission(load_scenario(args.scenario))
-    return MissionManager([VehicleMission(bus, v, params, autostart) for v in args.vehicle])
+    if args.state_dir is not None:
+        try:
+            args.state_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"--state-dir {args.state_dir}: {exc}") from None
+    return MissionManager([VehicleMission(bus, v, params, autostart, args.state_dir) for v in args.vehicle])

@@ -309,3 +309,32 @@ def test_autostart_starts_the_scenario_mission_and_fleet_mode_serves_each_vehicl
             stop_service(proc, log_path)
         finally:
             peers.close()
+
+
+def test_a_killed_mission_manager_restarted_on_its_state_dir_resumes_the_mission(tmp_path):
+    port = free_port()
+    peers = FakePeers(port, peers=("local_planner", "global_planner"))
+    state_dir = tmp_path / "state"
+    log_path = tmp_path / "first.jsonl"
+    proc = start_service(port, log_path, "--state-dir", str(state_dir))
+    try:
+        wait_alive(peers, proc, log_path)
+        start_and_execute(peers)
+        proc.kill()  # no orderly stop: what a crash leaves is what it saved as it went
+        proc.wait(timeout=10)
+        assert (state_dir / f"mission-{V}.json").exists()
+        states, requests = peers.states.mark(), len(peers.plan_requests)
+        log_path = tmp_path / "second.jsonl"
+        proc = start_service(port, log_path, "--state-dir", str(state_dir))
+        wait_alive(peers, proc, log_path)
+        resumed = peers.states.wait_for(lambda m: m.transition == "restored", states)
+        assert resumed.mission_id == "c1" and "restored after a restart" in resumed.reason
+        running = peers.states.wait_for(executing, states)
+        assert running.mission_id == "c1"
+        assert len(peers.plan_requests) > requests  # planned again from where the vehicle stands
+        assert peers.command(MissionRequest(action="status")).state == "ACTIVE"
+    finally:
+        try:
+            stop_service(proc, log_path)
+        finally:
+            peers.close()

@@ -838,3 +838,60 @@ def test_remaining_keeps_waypoints_ahead_of_the_pointer_and_always_the_last():
 def test_bad_params_fail_loudly_naming_the_field(raw, field):
     with pytest.raises(ConfigError, match=field):
         decode_mapping(raw, MissionParams, "mission.toml")
+
+
+# --- a restarted mission manager ------------------------------------------------
+
+
+def restart(fsm: MissionFsm, saved_at_s: float, now_s: float):
+    """What a restarted mission manager does with the snapshot it saved: a fresh FSM, the Restored event."""
+    from services.mission_manager.core import Restored
+
+    return step(MissionFsm(), Restored(snapshot=msgspec.json.decode(msgspec.json.encode(fsm), type=MissionFsm),
+                                       saved_at_s=saved_at_s), now_s)
+
+
+@takes("restored")
+def test_a_restarted_mission_manager_plans_the_running_task_again_from_where_the_vehicle_is():
+    fsm, _, _ = play([(1.0, status(progress=0.5, pointer=7)), (2.0, ebrake(True))], executing())
+    assert fsm.state == EMERGENCY_STOP
+    new, actions = restart(fsm, saved_at_s=2.5, now_s=900.0)  # another process: another clock
+    assert state_path(new) == PLAN and took(actions) == ["restored"] and "restored after a restart" in new.reason
+    (plan,) = of(RequestPlan, actions)
+    assert plan.waypoints == tuple(WAYPOINTS[1:]) and plan.route_id == "m1-r2"  # route ids still never repeat
+    assert not new.ebrake and new.peers_alive == () and new.replans == 0 and new.progress == fsm.progress
+    new, actions = step(new, ok("m1-r2", 7, 15), 900.2)
+    assert state_path(new) == FWD and took(actions) == ["planned"]
+
+
+@takes("restored_paused")
+def test_a_restored_paused_mission_stays_paused_and_resumes_on_its_route():
+    fsm, _ = step(executing(), MissionRequest(action="pause"), 1.0)
+    new, actions = restart(fsm, 1.0, 50.0)
+    assert new.state == PAUSED and took(actions) == ["restored_paused"] and not planner_command(new).active
+    new, _ = step(new, MissionRequest(action="resume"), 51.0)
+    assert state_path(new) == FWD and planner_command(new).route_id == "m1-r1"
+
+
+@takes("restored_waiting")
+def test_a_restored_wait_stands_out_what_it_had_left():
+    start = MissionRequest(action="start", tasks=[MissionTask(kind="wait", duration_s=10.0)])
+    fsm, _, _ = play([(0.0, start), (4.0, Tick())])
+    new, actions = restart(fsm, saved_at_s=4.0, now_s=100.0)
+    assert state_path(new) == STAND and took(actions) == ["restored_waiting"]
+    _, _, trace = play([(105.9, Tick()), (106.0, Tick())], new)
+    assert trace == [STAND, COMPLETED]
+
+
+def test_an_ended_mission_is_not_resumed_and_a_loaded_one_is_kept():
+    fsm, _, _ = play([(1.0, status(done=True))], executing())
+    fsm, _ = step(fsm, start_request(action="load", mission_id="next"), 2.0)
+    new, actions = restart(fsm, 2.0, 10.0)
+    assert new.state == IDLE and new.loaded.mission_id == "next" and actions == []
+
+
+def test_a_snapshot_never_overwrites_a_running_mission():
+    from services.mission_manager.core import Restored
+
+    busy = executing()
+    assert step(busy, Restored(snapshot=MissionFsm(), saved_at_s=0.0), 1.0) == (busy, [])

@@ -21,6 +21,7 @@ from services.mission_manager.core.messages import (
     PeerChange,
     PlanResult,
     RequestPlan,
+    Restored,
     StateChanged,
     Tick,
 )
@@ -68,6 +69,7 @@ __all__ = [
     "PeerChange",
     "PlanResult",
     "RequestPlan",
+    "Restored",
     "Route",
     "StateChanged",
     "Task",

@@ -54,6 +54,7 @@ from services.mission_manager.core.messages import (
     PeerChange,
     PlanResult,
     RequestPlan,
+    Restored,
     StateChanged,
     Tick,
 )
@@ -182,6 +183,8 @@ def step(
             new = _on_peer(fsm, event, now_s, params)
         case Tick():
             new = _on_tick(fsm, now_s, params)
+        case Restored():
+            new = _on_restored(fsm, event, now_s)
         case _:
             raise TypeError(f"not a mission event: {type(event).__name__}")
     new = _progress(new, now_s)
@@ -474,6 +477,46 @@ def _on_tick(fsm: MissionFsm, now_s: float, params: MissionParams) -> MissionFsm
     if held_s > params.stall_timeout_s:
         return _go(fsm, "stalled", now_s, f"{fsm.hold} for > {params.stall_timeout_s:g} s")
     return fsm
+
+
+def _on_restored(fsm: MissionFsm, restored: Restored, now_s: float) -> MissionFsm:
+    """Resume a restarted mission manager's saved mission (only into a fresh FSM).
+
+    The saved clock is not this one and the world moved on meanwhile: times are not carried over (a wait
+    keeps what it had left), the brake and the peers are heard anew (the threat heartbeats a set brake at
+    10 Hz; liveliness replays every token), and a running task is planned again from where the vehicle
+    stands, to the waypoints it had not passed, without counting as a replan. An ended mission is not
+    resumed; a loaded one is kept.
+    """
+    if fsm.state != IDLE or fsm.mission is not None:
+        return fsm  # only a fresh FSM takes a snapshot
+    saved: MissionFsm = restored.snapshot
+    left = saved.wait_until_s - restored.saved_at_s if state_path(saved).endswith(STANDING) else saved.wait_left_s
+    base = msgspec.structs.replace(
+        MissionFsm(), loaded=saved.loaded, missions_started=saved.missions_started,
+        plans_requested=saved.plans_requested, transitions_taken=saved.transitions_taken,
+    )
+    if saved.state not in _IN_PROGRESS or saved.mission is None or current_task(saved) is None:
+        return base
+    kept = msgspec.structs.replace(
+        base, mission=saved.mission, task_index=saved.task_index, route=saved.route, pointer=saved.pointer,
+        task_progress=saved.task_progress, progress=saved.progress, replans=saved.replans, avoid=saved.avoid,
+        direction=saved.direction, wait_left_s=max(0.0, left),
+    )
+    cause = f"restored after a restart ({saved.state}{'/' + saved.phase if saved.phase else ''})"
+    if saved.state == PAUSED:
+        return _go(kept, "restored_paused", now_s, cause)
+    task = current_task(kept)
+    if not task.drives:
+        new = _go(kept, "restored_waiting", now_s, f"{cause}: standing {kept.wait_left_s:g} s more")
+        return msgspec.structs.replace(new, wait_until_s=now_s + kept.wait_left_s)
+    new = _go(kept, "restored", now_s, f"{cause}: planning again from here")
+    if kept.route is not None and task.kind != "cover":
+        waypoints, directions = route_geometry.remaining(kept.route.waypoints, kept.route.directions,
+                                                         kept.route.indices, kept.pointer)
+    else:
+        waypoints, directions = task.waypoints, task.directions
+    return _request_plan(msgspec.structs.replace(new, route=None), waypoints, directions, task.strategy)
 
 
 # --- plan requests ------------------------------------------------------------

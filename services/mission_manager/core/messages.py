@@ -8,6 +8,8 @@ The FSM also takes three wire messages as events, unchanged:
 
 from __future__ import annotations
 
+from typing import Any
+
 import msgspec
 
 from common.schemas import EmergencyBrake, GlobalPath, MissionReply, MissionRequest, PlannerStatus, Pose2D, Region
@@ -35,7 +37,15 @@ class Tick(msgspec.Struct, frozen=True):
     """Time passes: timeouts are evaluated on ticks only."""
 
 
-Event = MissionRequest | PlanResult | PlannerStatus | EmergencyBrake | PeerChange | Tick
+class Restored(msgspec.Struct, frozen=True):
+    """A restarted mission manager found the state it had saved (`snapshot`, as of `saved_at_s` on its clock
+    then): an in-progress mission resumes (fsm.py, "Restored")."""
+
+    snapshot: Any  # MissionFsm (typed Any: fsm.py imports this module)
+    saved_at_s: float
+
+
+Event = MissionRequest | PlanResult | PlannerStatus | EmergencyBrake | PeerChange | Tick | Restored
 
 # --- actions ----------------------------------------------------------------
 

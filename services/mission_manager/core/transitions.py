@@ -99,6 +99,12 @@ ROWS = (
                "the brake stands or an execution peer is lost"),
     Transition("abort", (ACTIVE, PAUSED, EMERGENCY_STOP, COMPLETED, FAILED), "MissionRequest abort", IDLE,
                "the mission is dropped"),
+    Transition("restored", (IDLE,), "Restored", "ACTIVE/PLANNING",
+               "a restarted mission manager's saved mission was ACTIVE or EMERGENCY_STOP: its task is planned "
+               "again from where the vehicle stands (the brake and the peers are heard anew)"),
+    Transition("restored_waiting", (IDLE,), "Restored", "ACTIVE/EXECUTING/STANDING",
+               "the saved mission was standing out a wait task: it stands out what was left"),
+    Transition("restored_paused", (IDLE,), "Restored", PAUSED, "the saved mission was PAUSED: it stays paused"),
 )
 
 TABLE: dict[str, Transition] = {t.name: t for t in ROWS}
