@@ -79,11 +79,11 @@ def steering_settle_limit(delta_now: float, kappa_goal: float, wheelbase_m: floa
     b = away / u_rest * d_kappa
     if a <= 0.0 and b <= 0.0:
         return math.inf
-    # v a + v b / (1 - v / v_top) = e  <=>  (a / v_top) v^2 - (a + b + e / v_top) v + e = 0, smaller root.
+    # v a + v b / (1 - v / v_top) = e  <=>  (a / v_top) v^2 - (a + b + e / v_top) v + e = 0, smaller root,
+    # in the form without cancellation: (q - sqrt(.)) / (2 a / v_top) lost every digit for a change of
+    # 1e-17 rad (a ~ 0) and returned about 0, so a vehicle with no change due crawled at v_min.
     q = a + b + e / v_top
-    if a <= 0.0:
-        return e / q
-    return (q - math.sqrt(q * q - 4.0 * a * e / v_top)) / (2.0 * a / v_top)
+    return 2.0 * e / (q + math.sqrt(max(q * q - 4.0 * a * e / v_top, 0.0)))
 
 
 def effective_distance(

@@ -80,6 +80,13 @@ class ContextParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     cusp_tolerance_m: Annotated[float, _m(0.01, 10.0)] = 0.5
     direction_stop_speed_mps: Annotated[float, _m(0.0, 1.0)] = 0.05
     direction_hysteresis_cycles: Annotated[int, Meta(ge=1, le=100)] = 5
+    # A cusp is taken only with the body heading this close to the cusp's too (docs/paper-readings.md, XII-D):
+    # a new segment started across its heading cannot be tracked (a chord-cut arc left an AMR 0.9 rad off).
+    cusp_heading_tolerance_rad: Annotated[float, _m(0.01, math.pi)] = 0.2
+    # Before moving off at the start of a segment (route start, after a cusp) the vehicle steers at rest to
+    # the segment's curvature until within this, when the plant can steer at standstill (`steer_at_rest`).
+    steer_rest_tolerance_rad: Annotated[float, _m(0.001, 1.0)] = 0.03
+    steer_at_rest: bool = True
     reverse_steer_rate_factor: Annotated[float, _m(0.0, 1.0, strict_lo=True)] = 0.5
     # The route corridor (docs/paper-readings.md, "Blocked routes and the corridor"): a candidate whose rollout
     # strays farther than this from the reference over the prediction horizon is infeasible, and a route point

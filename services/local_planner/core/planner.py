@@ -38,7 +38,7 @@ from services.local_planner.core.longitudinal import (
 from services.local_planner.core.lookahead import LookaheadGoal, lookahead_distance, lookahead_goal
 from services.local_planner.core.params import PlannerParams
 from services.local_planner.core.path import PathError, PreparedPath, prepare_path
-from services.local_planner.core.reference import Reference, reference_trajectory
+from services.local_planner.core.reference import Reference, arc_to_segment_end, projected_arc, reference_trajectory
 from services.local_planner.core.tracking import advance_pointer, initial_pointer, lateral_deviation
 
 # Reasons a cycle publishes a stop trajectory (the shell adds stale_* / no_sdf).
@@ -54,6 +54,7 @@ REASON_NO_FEASIBLE = "no_feasible_trajectory"
 REASON_BLOCKED = "blocked"  # the route ahead is blocked within the corridor (core/blockage.py)
 REASON_OFF_ROUTE = "off_route"  # at rest where its segment ends, out of reach of its end point (Planner._stranded)
 REASON_COMPLETED = "completed"
+REASON_STEER_AT_REST = "steer_at_rest"  # held at zero speed while it steers to the segment's curvature (XII-D)
 
 CORRIDOR_SLACK_M = 0.05  # how much a vehicle outside the corridor may drift further while it steers back
 
@@ -70,6 +71,10 @@ class PlannerState(msgspec.Struct, frozen=True):
     progress: float = 0.0  # rho_track, monotone (VIII-B)
     direction: int = 1  # active direction of travel
     cusp_cycles: int = 0  # consecutive cycles stopped at the cusp (hysteresis)
+    # The steering has been brought to the active segment's curvature before moving off (or the vehicle was
+    # already moving when the segment began); reset at a route start, a new revision and a cusp.
+    settled: bool = False
+    settle_since_ns: int = -1  # cycle time the steering at rest began (-1: not steering at rest)
     completed: bool = False
     cycles: int = 0
 
@@ -137,6 +142,20 @@ def hold_trajectory(state: VehicleStateIn | None, n_points: int, dt: float, sour
     return TrajectoryOut(
         x * ones, y * ones, psi * ones, np.zeros(n_points), d * ones,
         dt * np.arange(1, n_points + 1, dtype=np.float64), source, reason,
+    )
+
+
+def steer_trajectory(state: VehicleStateIn, target: float, rate: float, min_points: int, max_points: int,
+                     dt: float) -> TrajectoryOut:
+    """Zero velocity at the current pose, the steering moving from the measured angle to `target` at `rate`
+    and held there; long enough to get there (at least `min_points`, at most `max_points`)."""
+    gap = target - state.delta
+    n = min(max(min_points, math.ceil(abs(gap) / (rate * dt)) + 1), max_points)
+    reach = rate * dt * np.arange(1, n + 1, dtype=np.float64)
+    ones = np.ones(n)
+    return TrajectoryOut(
+        state.x * ones, state.y * ones, state.psi * ones, np.zeros(n), state.delta + np.clip(gap, -reach, reach),
+        dt * np.arange(1, n + 1, dtype=np.float64), "stop", REASON_STEER_AT_REST,
     )
 
 
@@ -295,6 +314,15 @@ class Planner:
             traj = emergency_trajectory(s, self.params)
             return PlanOutput(traj, Diagnostics(stage_ns=stage_ns, completion=completion, **diag)), st
 
+        st, steer = self._steer_at_rest(pp, st, s, ptr, direction, d_eff, cycle_time_ns)
+        if steer is not None:  # stages 4-6 skipped: the speed is held at zero while the steering turns
+            t6 = clock()
+            completion, st = self._completion(pp, st, s, goal, travel)
+            t7 = clock()
+            diag.update(v_target_mps=0.0)
+            stage_ns = (t1 - t0, t2 - t1, t3 - t2, 0, 0, 0, t7 - t6)
+            return PlanOutput(steer, Diagnostics(stage_ns=stage_ns, completion=completion, **diag)), st
+
         v_along, ref = self._reference(pp, s, ptr, speed, decision, L)
         t4 = clock()
         ro = self._rollouts(s, direction, speed, d_eff, v_along, ref)
@@ -324,18 +352,20 @@ class Planner:
 
     def _stranded(self, pp: PreparedPath, ptr: int, s: VehicleStateIn) -> bool:
         """At rest where its segment ends along the route, but too far from the segment's end point for the
-        completion (final segment) or the direction switch (cusp) ever to accept it: d_eff stays <= 0, so
-        without a replan the vehicle would wait there for good (seen after a truck swung 4 m wide)."""
+        completion (final segment) or the direction switch (cusp: position or heading) ever to accept it:
+        d_eff stays <= 0, so without a replan the vehicle would wait there for good (seen after a truck swung
+        4 m wide, and after an AMR cut a reverse arc and stood 0.9 rad across its cusp)."""
         ctx = self.params.context
         end = int(pp.seg_end[ptr])
         final = end == pp.last
         if abs(s.v) > ctx.direction_stop_speed_mps:
             return False
-        if float(pp.s[end] - pp.s[ptr]) - (ctx.stop_margin_m if final else ctx.cusp_margin_m) > 0.0:
+        if not final:  # a cusp not reached in position and heading, braked for as `_braking` measures it
+            return arc_to_segment_end(pp, ptr, s.x, s.y) - ctx.cusp_margin_m <= 0.0 and not self._at_cusp(pp, end, s)
+        if float(pp.s[end] - pp.s[ptr]) - ctx.stop_margin_m > 0.0:
             return False
-        gap = math.hypot(float(pp.path.x[end]) - s.x, float(pp.path.y[end]) - s.y)
         # Final: at near_goal_zero_m the near-goal membership is 0, so no completion rule can fire at rest.
-        return gap >= (ctx.near_goal_zero_m if final else ctx.cusp_tolerance_m)
+        return math.hypot(float(pp.path.x[end]) - s.x, float(pp.path.y[end]) - s.y) >= ctx.near_goal_zero_m
 
     # -- before the stages ------------------------------------------------------
     def _input_fault(self, inp: PlannerInputs) -> str:
@@ -370,7 +400,8 @@ class Planner:
                                 direction=int(path.direction[ptr]), cycles=st.cycles)
         if path.revision != st.revision:
             ptr = initial_pointer(pp, s.x, s.y, s.psi + (math.pi if st.direction < 0 else 0.0))
-            return replace(st, revision=path.revision, pointer=ptr, direction=int(path.direction[ptr]), cusp_cycles=0)
+            return replace(st, revision=path.revision, pointer=ptr, direction=int(path.direction[ptr]), cusp_cycles=0,
+                           settled=False, settle_since_ns=-1)
         return st
 
     # -- the stages ---------------------------------------------------------------
@@ -384,12 +415,16 @@ class Planner:
                    travel: float, blockage: Blockage | None) -> tuple[float, LookaheadGoal]:
         """Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
 
-        Capped by what the tile can show and by a blockage of the route: no rollout is planned past the
-        point the vehicle must stop at (the stop margin short of it)."""
+        Capped by what the tile can show, by the cusp the active segment ends in and by a blockage of the
+        route: no rollout is planned past the point the vehicle must stop at (the stop margin short of it)."""
         ctx = self.params.context
         L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
         fp = self.footprint(tile.resolution_m)
         reach = tile_reach(tile, s.x, s.y, fp)
+        if int(pp.seg_end[ptr]) != pp.last:
+            # Never past a cusp: beyond it the route goes the other way, and a goal and rollouts reaching for
+            # it cut a short arc before the cusp as a chord (docs/paper-readings.md, XII-D).
+            reach = min(reach, arc_to_segment_end(pp, ptr, s.x, s.y))
         if blockage is not None:
             reach = min(reach, blockage.distance_m - ctx.stop_margin_m)
         # At least one cell: a vehicle at the tile's rim (or at its stop) still gets a (short) rollout.
@@ -425,7 +460,9 @@ class Planner:
         ctx, veh = self.params.context, self.params.vehicle
         seg_end = int(pp.seg_end[ptr])
         final = seg_end == pp.last
-        d_arc = float(pp.s[seg_end] - pp.s[ptr])
+        # To a cusp from the vehicle's projection: from the pointer's waypoint the vehicle stopped up to half a
+        # waypoint spacing short of it and began the next segment off its start.
+        d_arc = float(pp.s[seg_end] - pp.s[ptr]) if final else arc_to_segment_end(pp, ptr, s.x, s.y)
         d_eff = effective_distance(d_arc, ctx.stop_margin_m if final else ctx.cusp_margin_m, ctx.reaction_time_s,
                                    speed, threat.danger, threat.forward_distance_m, ctx.danger_clearance_m,
                                    blockage.distance_m if blockage is not None else None, ctx.stop_margin_m)
@@ -443,6 +480,43 @@ class Planner:
         v_path = severity_modulation(v_goal, threat.severity, ctx.v_min_mps, ctx.severity_gain)
         return d_eff, braking_zone(d_eff, speed, veh.hard_decel_mps2, veh.comfort_decel_mps2, veh.max_accel_mps2,
                                    v_path, self.params.optimizer.dt_s)
+
+    def segment_steering(self, pp: PreparedPath, ptr: int, s: VehicleStateIn, direction: int) -> float:
+        """The steering angle of the active segment's curvature at the vehicle's projection [rad]: the path's
+        kappa is the body heading's change per metre travelled, so in reverse it is steered with the opposite
+        sign (tan delta = direction wheelbase kappa), clamped to the limit."""
+        veh = self.params.vehicle
+        start, end = int(pp.seg_start[ptr]), int(pp.seg_end[ptr])
+        kappa = float(np.interp(projected_arc(pp, ptr, s.x, s.y), pp.s[start:end + 1], pp.path.kappa[start:end + 1]))
+        return min(max(math.atan(direction * veh.wheelbase_m * kappa), -veh.max_steer_rad), veh.max_steer_rad)
+
+    def _steer_at_rest(self, pp: PreparedPath, st: PlannerState, s: VehicleStateIn, ptr: int, direction: int,
+                       d_eff: float, cycle_time_ns: int) -> tuple[PlannerState, TrajectoryOut | None]:
+        """Before moving off on a segment (route start, new revision, after a cusp) the vehicle at rest steers
+        to the segment's curvature first, its speed held at zero, until the angle is within
+        `steer_rest_tolerance_rad` (docs/paper-readings.md, XII-D: steering at rest). Returns the state and
+        the trajectory to publish, None when the cycle plans on: settled, already moving, nowhere to go
+        (d_eff <= 0: the holds of the stop point speak), the context forbids it (`steer_at_rest`), or the
+        steering did not get there in the time a full swing takes (the cycle then plans from where it is)."""
+        ctx, veh, opt = self.params.context, self.params.vehicle, self.params.optimizer
+        if st.settled:
+            return st, None
+        # Moving is judged once, when the segment begins: later a noisy speed estimate of a vehicle held at
+        # rest must not end the steering early (a tractor's 0.02 m/s speed noise did).
+        if not ctx.steer_at_rest or (st.settle_since_ns < 0 and abs(s.v) > ctx.direction_stop_speed_mps):
+            return replace(st, settled=True, settle_since_ns=-1), None
+        if d_eff <= 0.0:
+            return st, None
+        delta0 = min(max(s.delta, -veh.max_steer_rad), veh.max_steer_rad)
+        target = self.segment_steering(pp, ptr, s, direction)
+        since = st.settle_since_ns if st.settle_since_ns >= 0 else cycle_time_ns
+        # At rest the full actuator rate is safe (the reverse factor of XII-D 4 ii is for steering on the move).
+        rate = veh.max_steer_rate_radps
+        give_up_s = 2.0 * veh.max_steer_rad / rate + 4.0 * veh.steer_lag_s + 1.0
+        if abs(target - delta0) <= ctx.steer_rest_tolerance_rad or (cycle_time_ns - since) * 1e-9 > give_up_s:
+            return replace(st, settled=True, settle_since_ns=-1), None
+        traj = steer_trajectory(s, target, rate, opt.stop_points, opt.max_steps, opt.dt_s)
+        return replace(st, settle_since_ns=since), traj
 
     def _steer_rate_at_rest(self, direction: int) -> tuple[float, float]:
         """u_0 of IV-B in the direction of travel and the vehicle's top speed in it (the speed taper's v_max)."""
@@ -514,22 +588,30 @@ class Planner:
         return table, traj
 
     # -- pieces of stages 1 and 7 that touch the state ------------------------
+    def _at_cusp(self, pp: PreparedPath, end: int, s: VehicleStateIn) -> bool:
+        """At the cusp `end` in position (cusp_tolerance_m) and in body heading (cusp_heading_tolerance_rad):
+        where the next segment starts as planned (docs/paper-readings.md, XII-D)."""
+        ctx, p = self.params.context, pp.path
+        dpsi = s.psi - float(p.psi[end])
+        return (math.hypot(float(p.x[end]) - s.x, float(p.y[end]) - s.y) <= ctx.cusp_tolerance_m
+                and abs(math.atan2(math.sin(dpsi), math.cos(dpsi))) <= ctx.cusp_heading_tolerance_rad)
+
     def _direction_switch(self, pp: PreparedPath, st: PlannerState, s: VehicleStateIn) -> PlannerState:
-        """XII-D hysteresis: switch to the next segment only after the vehicle has been
-        stopped within cusp_tolerance of the cusp for direction_hysteresis_cycles cycles."""
+        """XII-D hysteresis: switch to the next segment only after the vehicle has been stopped at the cusp
+        (position and heading: `_at_cusp`) for direction_hysteresis_cycles cycles."""
         ctx = self.params.context
         end = int(pp.seg_end[st.pointer])
         if end == pp.last:
             return replace(st, cusp_cycles=0)
         p = pp.path
-        at_cusp = math.hypot(p.x[end] - s.x, p.y[end] - s.y) <= ctx.cusp_tolerance_m
         stopped = abs(s.v) <= ctx.direction_stop_speed_mps
-        if not (at_cusp and stopped):
+        if not (stopped and self._at_cusp(pp, end, s)):
             return replace(st, cusp_cycles=0)
         if st.cusp_cycles + 1 < ctx.direction_hysteresis_cycles:
             return replace(st, cusp_cycles=st.cusp_cycles + 1)
         nxt = end + 1
-        return replace(st, pointer=nxt, direction=int(p.direction[nxt]), cusp_cycles=0)
+        return replace(st, pointer=nxt, direction=int(p.direction[nxt]), cusp_cycles=0, settled=False,
+                       settle_since_ns=-1)
 
     def _completion(self, pp: PreparedPath, st: PlannerState, s: VehicleStateIn, goal: LookaheadGoal,
                     travel: float) -> tuple[CompletionResult, PlannerState]:

@@ -56,6 +56,14 @@ def projected_arc(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
     return float(pp.s[pointer] + min(max(along, 0.0), seg))
 
 
+def arc_to_segment_end(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
+    """Arc length from the vehicle's projection to the end of the active segment [m]; with the pointer on the
+    segment's last waypoint, projected onto the segment's last leg (a vehicle short of the end is not at it)."""
+    end = int(pp.seg_end[pointer])
+    i = pointer if pointer < end else max(end - 1, int(pp.seg_start[pointer]))
+    return float(pp.s[end]) - projected_arc(pp, i, x, y)
+
+
 def reference_trajectory(
     pp: PreparedPath, pointer: int, x: float, y: float, v_abs: np.ndarray, dt: float,
     t_predict_s: float, lookahead_m: float, wheelbase_m: float,
