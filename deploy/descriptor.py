@@ -171,6 +171,10 @@ class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # The service whose liveliness token fleet/{vehicle}/alive/{service} marks it started.
     service: Annotated[str, Meta(pattern=r"^[A-Za-z0-9_\-]*$")] = ""  # "": same as name
     module: str = ""  # "": services.{service}; any module with the same keys and schemas fits
+    # Instead of a Python module: an executable and its first arguments, any language (a relative path is
+    # from the descriptor's directory). It gets the flags a service gets (--vehicle, --connect, --mode,
+    # --lease-ms, --scenario, then `args`) and must keep the service's wire contract (docs/threat-models.md).
+    command: list[str] = []
     args: list[str] = []
     vehicles: list[Id] = []  # []: every vehicle of the descriptor
     host: str = "edge"  # where it runs in a distributed deployment: one of HOSTS
@@ -186,6 +190,10 @@ class ProcessSpec(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
             raise ValueError(f"process {self.name!r}: scheduling {self.scheduling!r} must be one of {POLICIES}")
         if self.module and not _MODULE.match(self.module):
             raise ValueError(f"process {self.name!r}: module {self.module!r} is not a dotted module name")
+        if self.module and self.command:
+            raise ValueError(f"process {self.name!r}: give module or command, not both")
+        if self.command and not self.command[0]:
+            raise ValueError(f"process {self.name!r}: command[0] must name an executable")
 
     @property
     def service_name(self) -> str:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import os
 import queue
+import shutil
 import signal
 import socket
 import subprocess
@@ -233,7 +234,9 @@ class Deployment:
         stop() afterwards either way (the `with` block does).
         """
         for proc in self.processes:
-            if not module_exists(proc.module_name):
+            if proc.command:
+                self._program(proc)  # raises LaunchError naming an executable that is not there
+            elif not module_exists(proc.module_name):
                 raise LaunchError(f"process {proc.name!r}: module {proc.module_name} not found")
         self.log_dir.mkdir(parents=True, exist_ok=True)
         if self.hosts:
@@ -272,7 +275,7 @@ class Deployment:
         if self.starts_router:
             router = self._spawn(
                 "router",
-                ["-m", "deploy.router", "--listen", self.router_endpoint,
+                [sys.executable, "-m", "deploy.router", "--listen", self.router_endpoint,
                  "--lease-ms", str(self.descriptor.bus.lease_ms),
                  *self._zenoh_config_args(self.descriptor.bus.router_zenoh_config)],
                 alive_keys=[],
@@ -315,7 +318,7 @@ class Deployment:
                 uplink_zids=[router_zid(t.name) for t in links]))
             listen = self.router_endpoints[h.name]
             name = "router" if len(self.hosts) == 1 else f"router-{h.name}"
-            args = ["-m", "deploy.router", "--listen", listen, "--zenoh-config", str(config.resolve()),
+            args = [sys.executable, "-m", "deploy.router", "--listen", listen, "--zenoh-config", str(config.resolve()),
                     "--lease-ms", str(self.descriptor.bus.lease_ms)]
             for ep in connect:
                 args += ["--connect", ep]
@@ -325,8 +328,20 @@ class Deployment:
             router.ready = lambda ip=ip, port=port: tcp_reachable(ip, port)
             self._wait_started(router)
 
+    def _program(self, proc: ProcessSpec) -> list[str]:
+        """What runs the process: python -m its module, or its command (resolved, or LaunchError)."""
+        if not proc.command:
+            return [sys.executable, "-m", proc.module_name]
+        exe = proc.command[0]
+        if "/" in exe and not Path(exe).is_absolute() and self.descriptor.source:
+            exe = str(Path(self.descriptor.source).parent / exe)
+        found = shutil.which(exe)
+        if found is None:
+            raise LaunchError(f"process {proc.name!r}: command {proc.command[0]!r} is not an executable file")
+        return [found, *proc.command[1:]]
+
     def _process_args(self, proc: ProcessSpec, on: HostSpec | None = None, name: str = "") -> list[str]:
-        args = ["-m", proc.module_name]
+        args = self._program(proc)
         for v in self.descriptor.vehicles_on(proc, on):
             args += ["--vehicle", v]
         # A Zenoh config file (its TLS identity) says the mode itself: client, for the access control.
@@ -354,7 +369,7 @@ class Deployment:
 
     def _spawn(self, name: str, args: list[str], alive_keys: list[str], start_timeout_s: float,
                scheduling: str = "normal", is_router: bool = False) -> Child:
-        child = Child(name, [sys.executable, *args], self.log_dir / f"{name}.log", alive_keys, start_timeout_s,
+        child = Child(name, args, self.log_dir / f"{name}.log", alive_keys, start_timeout_s,
                       scheduling=scheduling, is_router=is_router)
         self._popen(child)
         self.children.append(child)

@@ -142,10 +142,25 @@ def test_a_process_killed_on_purpose_is_not_a_crash(tmp_path):
         dep.start()
         dep.kill("victim")
         assert dep.wait(until=lambda: not dep.alive()["victim"], timeout_s=10) == "condition"
-        assert dep.bus.alive_now("fleet/*/alive/*") == ["fleet/a/alive/witness", "fleet/b/alive/witness"]
+        # Its tokens go with its session; on a loaded machine that news can trail the process's exit a little.
+        witnesses = ["fleet/a/alive/witness", "fleet/b/alive/witness"]
+        assert dep.wait(until=lambda: dep.bus.alive_now("fleet/*/alive/*") == witnesses, timeout_s=10) == "condition"
         assert dep.crashed() == []
     assert dep.stop()["victim"] == -signal.SIGKILL
     assert dep.crashed() == []
+
+
+def test_an_executable_process_starts_like_a_module_and_stops_cleanly(tmp_path):
+    """`command` (any language): the launcher runs it with the service flags and waits for its token."""
+    script = tmp_path / "their_service"
+    script.write_text(f"#!/bin/sh\nexec {sys.executable} -m {DUMMY} \"$@\"\n")
+    script.chmod(0o755)
+    desc = decode_mapping({"vehicles": ["a"], "name": "t", "process": [
+        {"name": "theirs", "command": [str(script)], "args": ["--service-name", "theirs"]}]}, Descriptor)
+    with Deployment(desc, recordings_dir=tmp_path) as dep:
+        dep.start()
+        assert dep.bus.alive_now("fleet/*/alive/*") == ["fleet/a/alive/theirs"]
+    assert dep.stop()["theirs"] == 0
 
 
 def children_of(pid: int) -> set[int]:

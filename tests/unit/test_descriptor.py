@@ -186,3 +186,31 @@ def test_a_recorder_may_run_on_each_side_but_no_other_service_twice(tmp_path):
     load_descriptor(write(tmp_path, two.format(s="recorder")))
     with pytest.raises(ConfigError, match="both serve threat"):
         load_descriptor(write(tmp_path, two.format(s="threat")))
+
+
+def test_a_process_may_be_any_executable_instead_of_a_python_module(tmp_path):
+    """A third party in another language: `command` instead of `module`, resolved from the descriptor's
+    directory, given the flags every service gets; a missing one is named before anything starts."""
+    import stat
+    import sys
+
+    from deploy.descriptor import load_descriptor
+    from deploy.launcher import Deployment, LaunchError
+
+    script = tmp_path / "bin" / "their_threat"
+    script.parent.mkdir()
+    script.write_text(f"#!/bin/sh\nexec {sys.executable} -m tests.integration.dummy_service --service-name threat \"$@\"\n")
+    script.chmod(script.stat().st_mode | stat.S_IXUSR)
+    (tmp_path / "d.toml").write_text('vehicles = ["a"]\n[[process]]\nname = "threat"\ncommand = ["bin/their_threat"]\n'
+                                     'args = ["--stop-delay-s", "0"]\n')
+    desc = load_descriptor(tmp_path / "d.toml")
+    dep = Deployment(desc, recordings_dir=tmp_path / "rec")
+    (proc,) = desc.process
+    argv = dep._process_args(proc)
+    assert argv[0] == str(script) and argv[1:3] == ["--vehicle", "a"] and argv[-2:] == ["--stop-delay-s", "0"]
+    (tmp_path / "e.toml").write_text('vehicles = ["a"]\n[[process]]\nname = "threat"\ncommand = ["bin/nothing"]\n')
+    with pytest.raises(LaunchError, match="command 'bin/nothing' is not an executable file"):
+        Deployment(load_descriptor(tmp_path / "e.toml"), recordings_dir=tmp_path / "rec").start()
+    with pytest.raises(ConfigError, match="give module or command, not both"):
+        (tmp_path / "f.toml").write_text('[[process]]\nname = "x"\nmodule = "a.b"\ncommand = ["x"]\n')
+        load_descriptor(tmp_path / "f.toml")
