@@ -165,7 +165,7 @@ class PredictiveThreat:
         for tr in tracks.tracks:
             if tr.id in used or not tr.confirmed(tr_params) or tr.stamp_ns == tracks.stamp_ns:
                 continue
-            if (now_ns - tr.stamp_ns) * NS <= tr_params.max_coast_s:
+            if tr.coasting_ok(now_ns, tr_params):
                 out.append(self._from_track(tr))
         return out
 

@@ -125,6 +125,10 @@ class Track(msgspec.Struct, frozen=True):
     def confirmed(self, params: TrackerParams) -> bool:
         return self.hits >= params.confirm_hits
 
+    def coasting_ok(self, t_ns: int, params: TrackerParams) -> bool:
+        """At most max_coast_s since the last update (in integer ns: 0.4 s - 0.1 s is not above 0.3 s)."""
+        return t_ns - self.stamp_ns <= round(params.max_coast_s * 1e9)
+
     def at(self, t_ns: int, params: TrackerParams) -> tuple[Axis, Axis]:
         """The state predicted to t_ns (>= stamp_ns; earlier is taken as now)."""
         dt = max(t_ns - self.stamp_ns, 0) * NS
@@ -240,7 +244,7 @@ def step(tracks: Tracks, obstacles: list[Obstacle], t_ns: int, params: TrackerPa
     if tracks.stamp_ns is not None and t_ns < tracks.stamp_ns:
         return tracks  # out of order: an older message never moves the tracks back
     meas = [ob for ob in obstacles if finite(ob)]
-    live = [tr for tr in tracks.tracks if (t_ns - tr.stamp_ns) * NS <= params.max_coast_s]
+    live = [tr for tr in tracks.tracks if tr.coasting_ok(t_ns, params)]
     predicted = [tr.at(t_ns, params) for tr in live]
     cost = [[d if (d := gate_distance(ax, ay, ob, params)) <= params.gate_chi2 else BIG for ob in meas]
             for ax, ay in predicted]
