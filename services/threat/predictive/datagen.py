@@ -1,4 +1,4 @@
-"""Seeded training recordings for the motion model: the simulator's perception of scripted actors.
+"""Seeded training recordings for the motion model: the simulator's perception of its scripted actors.
 
 Each episode is a scenario with a parked vehicle at the origin (it never moves:
 no trajectory, so the simulator's watchdog holds it) and a few actors around
@@ -8,14 +8,13 @@ recording under its own vehicle id (`gen000`, `gen001`, ...), the keys and
 schemas a recorder of a live run writes, so `steerstack train threat` reads
 both the same way.
 
-The actors' motions are richer than a polyline at one speed: each follows a
-plan of segments (target speed, acceleration limit, turn rate) drawn from the
-seed (README.md, "Training data"): walking across, slowing to a stop at a
-kerb, pausing, then crossing or turning away or staying; speed changes;
-turns; starting from standstill; vehicles stopping at a line and turning.
-The plan is integrated on a 0.02 s grid and handed to the simulator as an
-actor track (the interface of services/vehicle_sim/actors.py's ActorTrack:
-`actor`, `release_s`, `pose`, `hold`, `maybe_trigger`).
+The actors are the scenario's own `[[actors]]` (services/vehicle_sim/actors.py:
+a speed per leg, smooth acceleration and deceleration, stops with a pause),
+drawn from the seed (README.md, "Training data"): pedestrians walking across
+with or without a speed change, slowing to a stop at a kerb then crossing,
+turning along it or staying, turning (a corner rounded in short legs),
+starting from standstill; vehicles changing speed, stopping at a line then
+going on or not, turning.
 
     python -m services.threat.predictive.datagen --out models/threat-motion-data.mcap
 """
@@ -24,143 +23,106 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
-from typing import NamedTuple
 
 import msgspec
 import numpy as np
 
 from common import keys
-from common.scenario import Actor, Noise, Perception, Start, World, load_scenario
+from common.scenario import Actor, ActorStop, Noise, Perception, Start, World, load_scenario
 from common.schemas import Header, PerceivedObstacles, encode
 from services.recorder.core import Recorder, RecordingInfo
-from services.vehicle_sim.actors import ActorPose
 from services.vehicle_sim.core import VehicleSim
 
 DEFAULT_EPISODES = 48
 DEFAULT_SEED = 12
 EPISODE_S = 20.0
 RATE_HZ = 10.0
-INTEGRATION_S = 0.02
 RANGE_M = 30.0
+FAR_M = 40.0  # the last leg: longer than any actor walks or drives in an episode
+ARC_LEGS = 4  # a turn is rounded over this many short legs
 
 
-class Segment(NamedTuple):
-    duration_s: float
-    speed_mps: float  # target
-    accel_mps2: float  # |dv/dt| limit towards the target
-    turn_rate: float  # rad/s
+def polyline(x: float, y: float, heading: float, pieces: list[tuple[float, float]]) -> list[list[float]]:
+    """Path points from (x, y) along `heading`: each piece is (length, turn after it) [m, rad]."""
+    points = [[x, y]]
+    for length, turn in pieces:
+        x, y = x + length * math.cos(heading), y + length * math.sin(heading)
+        points.append([x, y])
+        heading += turn
+    return points
 
 
-class PlannedActor:
-    """An actor following a precomputed motion (ActorTrack's interface, as VehicleSim calls it)."""
-
-    def __init__(self, actor: Actor, t: np.ndarray, xy: np.ndarray, vxy: np.ndarray) -> None:
-        self.actor = actor
-        self.release_s = 0.0
-        self.held_s = 0.0
-        self._t, self._xy, self._vxy = t, xy, vxy
-
-    def pose(self, now_s: float) -> ActorPose:
-        i = int(min(max(round(now_s / INTEGRATION_S), 0), len(self._t) - 1))
-        return ActorPose(x=float(self._xy[i, 0]), y=float(self._xy[i, 1]), vx=float(self._vxy[i, 0]),
-                         vy=float(self._vxy[i, 1]))
-
-    def hold(self, dt: float) -> None:
-        """Planned actors do not yield: the vehicle is parked, and an actor near it is data all the same."""
-
-    def maybe_trigger(self, now_s: float, gap_to_vehicle_m: float) -> None:
-        """Released from the start."""
+def arc(radius_m: float, angle: float) -> list[tuple[float, float]]:
+    """The pieces of a rounded turn: ARC_LEGS chords, the heading turned by angle / ARC_LEGS between them."""
+    step = angle / ARC_LEGS
+    chord = 2.0 * radius_m * math.sin(abs(step) / 2.0)
+    return [(chord, step) for _ in range(ARC_LEGS)]
 
 
-def integrate(plan: list[Segment], x: float, y: float, heading: float, speed: float,
-              duration_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    n = int(round(duration_s / INTEGRATION_S)) + 1
-    t = np.arange(n) * INTEGRATION_S
-    xy, vxy = np.empty((n, 2)), np.empty((n, 2))
-    seg, seg_end = 0, plan[0].duration_s
-    for i in range(n):
-        while t[i] >= seg_end and seg < len(plan) - 1:
-            seg += 1
-            seg_end += plan[seg].duration_s
-        target, accel, rate = plan[seg].speed_mps, plan[seg].accel_mps2, plan[seg].turn_rate
-        xy[i] = (x, y)
-        vxy[i] = (speed * math.cos(heading), speed * math.sin(heading))
-        dv = max(min(target - speed, accel * INTEGRATION_S), -accel * INTEGRATION_S)
-        speed_next = speed + dv
-        x += 0.5 * (speed + speed_next) * math.cos(heading) * INTEGRATION_S
-        y += 0.5 * (speed + speed_next) * math.sin(heading) * INTEGRATION_S
-        speed = speed_next
-        if speed > 0.05:
-            heading += rate * INTEGRATION_S
-    return t, xy, vxy
-
-
-def pedestrian_plan(rng: np.random.Generator) -> tuple[list[Segment], float]:
-    """(segments, initial speed) of one pedestrian."""
-    v0 = float(rng.uniform(0.8, 1.8))
+def pedestrian(rng: np.random.Generator, aid: str, x0: float, y0: float, heading: float) -> Actor:
+    v0, v1 = float(rng.uniform(0.8, 1.8)), float(rng.uniform(0.5, 2.0))
+    accel, decel = float(rng.uniform(0.5, 1.5)), float(rng.uniform(0.6, 2.0))
     kind = rng.choice(["cross", "kerb", "turn", "start"], p=[0.25, 0.35, 0.25, 0.15])
-    if kind == "cross":
-        v1 = float(rng.uniform(0.5, 2.0)) if rng.random() < 0.6 else v0  # a speed change, or none
-        return [Segment(float(rng.uniform(2.0, 8.0)), v0, 1.0, 0.0),
-                Segment(EPISODE_S, v1, float(rng.uniform(0.4, 1.5)), 0.0)], v0
-    if kind == "kerb":
-        decel = float(rng.uniform(0.6, 2.0))
-        plan = [Segment(float(rng.uniform(1.0, 6.0)), v0, 1.0, 0.0),
-                Segment(v0 / decel + float(rng.uniform(0.5, 4.0)), 0.0, decel, 0.0)]
+    stops, start_s = [], 0.0
+    if kind == "cross":  # a speed change on the way, or none
+        pieces = [(float(rng.uniform(3.0, 12.0)), 0.0), (FAR_M, 0.0)]
+        speeds = [v0, v1 if rng.random() < 0.6 else v0]
+    elif kind == "kerb":
         then = rng.choice(["cross", "turn", "stay"], p=[0.45, 0.25, 0.30])
-        v1, a1 = float(rng.uniform(0.8, 1.8)), float(rng.uniform(0.5, 1.5))
-        if then == "cross":
-            plan.append(Segment(EPISODE_S, v1, a1, 0.0))
-        elif then == "turn":
-            turn = float(rng.choice([-1.0, 1.0])) * math.pi / 2
-            plan += [Segment(1.0, v1, a1, turn), Segment(EPISODE_S, v1, a1, 0.0)]
+        to_kerb = float(rng.uniform(2.0, 9.0))
+        if then == "stay":  # the path ends at the kerb: a smooth stop there
+            pieces, speeds = [(to_kerb, 0.0)], [v0]
         else:
-            plan.append(Segment(EPISODE_S, 0.0, 1.0, 0.0))
-        return plan, v0
-    if kind == "turn":
-        plan = []
-        for _ in range(int(rng.integers(1, 3))):
-            angle = float(rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 6, 2 * math.pi / 3))
-            dur = float(rng.uniform(0.6, 2.0))
-            plan += [Segment(float(rng.uniform(1.0, 5.0)), v0, 1.0, 0.0), Segment(dur, v0, 1.0, angle / dur)]
-        return plan + [Segment(EPISODE_S, v0, 1.0, 0.0)], v0
-    return [Segment(float(rng.uniform(0.5, 4.0)), 0.0, 1.0, 0.0),
-            Segment(EPISODE_S, v0, float(rng.uniform(0.5, 1.5)), 0.0)], 0.0
+            turn = 0.0 if then == "cross" else float(rng.choice([-1.0, 1.0])) * math.pi / 2
+            pieces, speeds = [(to_kerb, turn), (FAR_M, 0.0)], [v0, v1]
+            stops = [ActorStop(at=1, pause_s=float(rng.uniform(0.5, 4.0)))]
+    elif kind == "turn":
+        angle = float(rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 6, 2 * math.pi / 3))
+        pieces = [(float(rng.uniform(2.0, 8.0)), 0.0), *arc(float(rng.uniform(1.0, 3.0)), angle), (FAR_M, 0.0)]
+        speeds = [v0] * len(pieces)
+    else:  # standing, then off
+        start_s = float(rng.uniform(0.5, 4.0))
+        pieces, speeds = [(FAR_M, 0.0)], [v0]
+    return Actor(id=aid, kind="pedestrian", radius_m=0.3, path=polyline(x0, y0, heading, pieces), speed_mps=v0,
+                 start_time_s=start_s, speeds_mps=speeds, accel_mps2=accel, decel_mps2=decel,
+                 stops=stops)
 
 
-def vehicle_plan(rng: np.random.Generator) -> tuple[list[Segment], float]:
-    v0 = float(rng.uniform(2.0, 7.0))
+def vehicle(rng: np.random.Generator, aid: str, x0: float, y0: float, heading: float) -> Actor:
+    v0, v1 = float(rng.uniform(2.0, 7.0)), float(rng.uniform(1.5, 7.0))
+    accel, decel = float(rng.uniform(0.8, 2.0)), float(rng.uniform(1.0, 3.5))
     kind = rng.choice(["straight", "stop_line", "turn"], p=[0.3, 0.4, 0.3])
-    lead = Segment(float(rng.uniform(1.0, 5.0)), v0, 1.5, 0.0)
+    lead = float(rng.uniform(5.0, 20.0))
+    stops = []
     if kind == "straight":
-        v1 = float(rng.uniform(1.5, 7.0))
-        return [lead, Segment(EPISODE_S, v1, float(rng.uniform(0.8, 2.0)), 0.0)], v0
-    if kind == "stop_line":
-        decel = float(rng.uniform(1.0, 3.5))
-        plan = [lead, Segment(v0 / decel + float(rng.uniform(0.5, 3.0)), 0.0, decel, 0.0)]
-        go = rng.random() < 0.6
-        return plan + [Segment(EPISODE_S, float(rng.uniform(2.0, 6.0)) if go else 0.0, 1.5, 0.0)], v0
-    angle = float(rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 6, math.pi / 2))
-    dur = float(rng.uniform(1.5, 3.0))
-    return [lead, Segment(dur, min(v0, 4.0), 2.0, angle / dur), Segment(EPISODE_S, v0, 1.5, 0.0)], v0
+        pieces, speeds = [(lead, 0.0), (FAR_M, 0.0)], [v0, v1]
+    elif kind == "stop_line":
+        if rng.random() < 0.6:  # stops, waits, goes on
+            pieces, speeds = [(lead, 0.0), (FAR_M, 0.0)], [v0, v1]
+            stops = [ActorStop(at=1, pause_s=float(rng.uniform(0.5, 3.0)))]
+        else:
+            pieces, speeds = [(lead, 0.0)], [v0]
+    else:
+        angle = float(rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 6, math.pi / 2))
+        turn = arc(float(rng.uniform(6.0, 12.0)), angle)
+        pieces = [(lead, 0.0), *turn, (FAR_M, 0.0)]
+        speeds = [v0] + [min(v0, 4.0)] * len(turn) + [v0]
+    return Actor(id=aid, kind="vehicle", radius_m=1.2, path=polyline(x0, y0, heading, pieces), speed_mps=v0,
+                 speeds_mps=speeds, accel_mps2=accel, decel_mps2=decel, stops=stops)
 
 
-def episode_actors(rng: np.random.Generator, pedestrians: int = 3, vehicles: int = 1) -> list[PlannedActor]:
+def episode_actors(rng: np.random.Generator, pedestrians: int = 3, vehicles: int = 1) -> list[Actor]:
     out = []
     for i in range(pedestrians + vehicles):
-        is_vehicle = i >= pedestrians
-        plan, v0 = vehicle_plan(rng) if is_vehicle else pedestrian_plan(rng)
-        # Start 6-22 m out, heading roughly across the vehicle's surroundings (within 60 deg of the centre).
+        # Start 6-22 m out, heading within 60 deg of the parked vehicle: most pass through its sensor range.
         r, bearing = float(rng.uniform(6.0, 22.0)), float(rng.uniform(-math.pi, math.pi))
         x0, y0 = r * math.cos(bearing), r * math.sin(bearing)
         heading = bearing + math.pi + float(rng.uniform(-math.pi / 3, math.pi / 3))
-        t, xy, vxy = integrate(plan, x0, y0, heading, v0, EPISODE_S)
-        kind = "vehicle" if is_vehicle else "pedestrian"
-        actor = Actor(id=f"{kind[:3]}{i}", kind=kind, radius_m=1.2 if is_vehicle else 0.3,
-                      path=[[x0, y0]], speed_mps=0.0)
-        out.append(PlannedActor(actor, t, xy, vxy))
+        make = vehicle if i >= pedestrians else pedestrian
+        out.append(make(rng, f"{'veh' if i >= pedestrians else 'ped'}{i}", x0, y0, heading))
     return out
 
 
@@ -177,24 +139,28 @@ def generate(out: Path, episodes: int = DEFAULT_EPISODES, seed: int = DEFAULT_SE
     info = RecordingInfo(start_time_ns=0, software_version="datagen",
                          command_line=f"python -m services.threat.predictive.datagen --episodes {episodes} "
                                       f"--seed {seed}", scenario=scenario.name)
-    rec = Recorder(Path(out), info)
+    out = Path(out)
+    part = out.with_name(out.name + ".part")  # the recorder never overwrites: write aside, then replace
+    part.unlink(missing_ok=True)
+    rec = Recorder(part, info)
     steps = int(round(EPISODE_S * RATE_HZ))
     try:
         for e in range(episodes):
-            vehicle = f"gen{e:03d}"
-            sim = VehicleSim(scenario, seed=int(rng.integers(2**31)))
-            sim.tracks = episode_actors(rng)
-            key = keys.key(vehicle, "perception", "obstacles")
+            vid = f"gen{e:03d}"
+            actors = episode_actors(rng)
+            sim = VehicleSim(msgspec.structs.replace(scenario, actors=actors), seed=int(rng.integers(2**31)))
+            key = keys.key(vid, "perception", "obstacles")
             for i in range(1, steps + 1):
                 now_s = i / RATE_HZ
                 sim.step(1.0 / RATE_HZ, now_s)
                 stamp = int(round(now_s * 1e9))
-                msg = PerceivedObstacles(header=Header(vehicle=vehicle, seq=i, stamp_ns=stamp),
+                msg = PerceivedObstacles(header=Header(vehicle=vid, seq=i, stamp_ns=stamp),
                                          obstacles=sim.perception(), sensor_range_m=RANGE_M)
                 rec.write(key, encode(msg), stamp)
     finally:
         rec.finish()
-    return Path(out)
+    os.replace(part, out)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
