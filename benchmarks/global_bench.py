@@ -4,7 +4,8 @@ The cases (`CASES`) are the ones the unit tests require the strategies to
 solve (tests/unit/test_global_planner_strategies.py imports them from here):
 the parking robot reversing into a 2.4 x 5.0 m bay between parked cars, the
 warehouse AMR turning round in a dead-end aisle, a detour round a wall, a
-field coverage and a route-graph route. Each case is planned `--repeat`
+field coverage, a route-graph route, and the replan of a vehicle stopped 0.45 m before pallets across its
+lane (eval_blocked_corridor's). Each case is planned `--repeat`
 times on one world (its setups cached after the first plan, as in the
 service); the bench prints planning time p50/p99 and the expanded nodes.
 Targets (for reading the figures, never asserted): bay p50 <= 300 ms,
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.scenario import Polygon, World
-from common.schemas import PlanRequest, Pose2D
+from common.schemas import PlanRequest, Pose2D, Region
 from common.vehicle import VehicleProfile, load_vehicle
 from services.global_planner.core import PlanOutcome, plan
 from services.global_planner.strategies.base import PlannerParams
@@ -69,6 +70,14 @@ DEAD_END = World(bounds=(-3.0, -3.0, 12.0, AISLE_W + 3.0),
 HALL_GAP = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 1.5)])
 HALL_SHUT = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 3.0)])
 
+# A 5 m corridor (y -2.5..2.5) with pallets across its south lane leaving a 2.0 m gap at the north wall
+# (eval_blocked_corridor's world); the AMR stopped with 'blocked' on the lane at y = -1, its front 0.45 m
+# from the pallets, and the mission asks round the blocked disk just ahead of it.
+PALLETS = box(10.0, -2.5, 11.2, 0.5)
+CORRIDOR = World(bounds=(-2.0, -2.5, 24.0, 2.5), polygons=[PALLETS, box(4.0, 2.1, 4.4, 2.5), box(16.0, 2.1, 16.4, 2.5)])
+BLOCKED_START = (8.9, -1.0, 0.0)
+BLOCKED_AT = Region(x=9.4, y=-1.0, radius_m=0.5)
+
 # A convex field for the tractor (the field is open ground: the world's bounds are around it).
 FIELD = [(0.0, 0.0), (120.0, 0.0), (126.0, 80.0), (0.0, 76.0), (0.0, 0.0)]
 FIELD_WORLD = World(bounds=(-10.0, -10.0, 136.0, 90.0))
@@ -91,6 +100,8 @@ def cases() -> dict[str, Case]:
         Case("dead_end", amr, DEAD_END, _req((10.0, AISLE_W / 2, 0.0), [(9.5, AISLE_W / 2, math.pi)],
                                              "hybrid_astar")),
         Case("detour", amr, HALL_GAP, _req((1.0, 0.0, 0.0), [(11.0, 0.0, 0.0)], "hybrid_astar")),
+        Case("blocked_replan", amr, CORRIDOR, _req(BLOCKED_START, [(22.0, -1.0)], "hybrid_astar",
+                                                   avoid=[BLOCKED_AT])),
         Case("unreachable", amr, HALL_SHUT, _req((1.0, 0.0, 0.0), [(11.0, 0.0, 0.0)], "hybrid_astar")),
         Case("coverage", tractor, FIELD_WORLD, _req((0.0, -5.0, 0.0), FIELD, "coverage", implement_width_m=6.0,
                                                     headland_m=12.0)),

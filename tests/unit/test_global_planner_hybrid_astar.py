@@ -9,6 +9,7 @@ from benchmarks.global_bench import BAY, BAY_GOAL, HALL_GAP, box, cases, run
 from common.scenario import World
 from common.schemas import PlanRequest, Pose2D, Region
 from services.global_planner.core import plan
+from services.global_planner.footprint import footprint_clearance
 from services.global_planner.strategies.base import PlannerParams
 from services.global_planner.validate import path_problems, validation_resolution
 from services.global_planner.world_view import PlannerWorld
@@ -146,3 +147,120 @@ def test_legs_through_several_waypoints_join_into_one_path():
     assert near.min() < 1e-6  # passes through the first waypoint exactly
     assert (p.x[-1], p.y[-1]) == pytest.approx((11.0, 0.0), abs=1e-6)
     assert math.cos(p.psi[-1] - math.pi / 2) == pytest.approx(1.0, abs=1e-6)
+
+
+# -- the replan case: a vehicle stopped by a blockage starts close in front of it ---------------------------
+# The route round the blockage keeps at least this from the world. Why 0.3 m: the suite's tiles inflate
+# obstacles by 0.3 m, so the local planner's obstacle cost starts there and a route that keeps it is tracked
+# without being pushed off; it also covers what was measured between the plan and the drive in
+# eval_blocked_corridor (up to 0.22 m path deviation, a 0.05 m tile's half cell, ~0.03 m localization error).
+# The planner prefers 0.5 m (preferred_clearance_m) where the gap has room: a 2.0 m gap leaves the 0.6 m AMR
+# 0.7 m each side, a 1.5 m gap 0.45 m.
+REPLAN_CLEARANCE_M = 0.3
+REPLAN_BUDGET = 2000  # a tenth of the default max_expansions (the search spent all 20,000 before)
+
+
+def wall_replan():
+    """The AMR stopped 0.45 m before the wall of the detour hall (a 1.5 m gap at its north end)."""
+    front = CASES["detour"].vehicle.front_m
+    x = 5.9 - 0.45 - front
+    return PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=x, y=0.0, psi=0.0), strategy="hybrid_astar",
+                       waypoints=[Pose2D(x=11.0, y=0.0)], avoid=[Region(x=x + 0.5, y=0.0, radius_m=0.5)])
+
+
+@pytest.mark.parametrize("world_of, request_of, gap_y", [
+    (lambda: PlannerWorld(CASES["blocked_replan"].world), lambda: CASES["blocked_replan"].request, 0.5),
+    (lambda: PlannerWorld(HALL_GAP), wall_replan, 1.5),
+], ids=["pallets_2m_gap", "wall_1.5m_gap"])
+def test_a_replan_from_0_45_m_before_a_wall_keeps_a_margin_within_the_budget(world_of, request_of, gap_y):
+    amr, world, req = CASES["blocked_replan"].vehicle, world_of(), request_of()
+    out = plan(req, amr, PlannerParams(max_expansions=REPLAN_BUDGET), world)
+    assert out.ok, out.reason
+    static = world.raster(validation_resolution(amr))
+    assert path_problems(out.path, amr, PlannerParams(), static) == []
+    p = out.path
+    assert p.direction[0] == -1, "backs away first: the blocked disk is just ahead"
+    assert max(p.y) > gap_y + amr.width_m / 2, "through the gap"
+    clear = footprint_clearance(static, amr, p.x, p.y, p.psi)
+    assert clear.min() >= REPLAN_CLEARANCE_M
+
+
+def test_the_route_round_keeps_more_than_the_search_minimum_where_there_is_room():
+    """Without the proximity cost the same replan hugs the pallets at the search's minimum (~0.25 m)."""
+    case = CASES["blocked_replan"]
+    world = case.planner_world()
+    static = world.raster(validation_resolution(case.vehicle))
+    clear = {}
+    for cost in (0.0, PlannerParams().clearance_cost):
+        out = plan(case.request, case.vehicle, PlannerParams(clearance_cost=cost), world)
+        assert out.ok, out.reason
+        p = out.path
+        clear[cost] = footprint_clearance(static, case.vehicle, p.x, p.y, p.psi).min()
+    assert clear[PlannerParams().clearance_cost] > clear[0.0] + 0.05
+
+
+def test_the_last_waypoint_is_reached_along_a_straight():
+    """The AMR arrived 0.3 rad off when the path turned in its last 0.18 m: the last final_straight_m is
+    straight on the goal's heading (forward in the open, in reverse into the bay)."""
+    for name, direction in (("blocked_replan", 1), ("bay", -1)):
+        case = CASES[name]
+        out = run(case, case.planner_world())
+        assert out.ok, out.reason
+        p = out.path
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(p.x), np.diff(p.y)))])
+        tail = s >= s[-1] - PlannerParams().final_straight_m + 1e-6
+        assert np.allclose(np.asarray(p.kappa)[tail], 0.0)
+        assert np.allclose(np.cos(np.asarray(p.psi)[tail] - p.psi[-1]), 1.0)
+        assert set(np.asarray(p.direction)[tail]) == {direction}
+
+
+# -- a leading waypoint already reached (strategies/reached.py, the rule waypoints uses) ------------------------
+OPEN = World(bounds=(-5.0, -5.0, 15.0, 5.0))
+
+
+def open_plan(start, waypoints, **params):
+    amr = CASES["detour"].vehicle
+    req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(*start), strategy="hybrid_astar",
+                      waypoints=[Pose2D(*w) for w in waypoints])
+    out = plan(req, amr, PlannerParams(**params), PlannerWorld(OPEN))
+    assert out.ok, out.reason
+    return out.path
+
+
+@pytest.mark.parametrize("start", [(0.05, 0.03, 0.0), (0.0, 0.0, 0.0), (0.6, -0.4, 0.1), (3.0, 0.4, 0.0)],
+                         ids=["a_few_cm_off", "on_it", "within_1m", "passed_along_the_next_leg"])
+def test_a_first_waypoint_the_start_has_reached_is_dropped(start):
+    """A route listing the start first (scenarios/README.md): no wiggle back to it, no cusp."""
+    p = open_plan(start, [(0.0, 0.0), (10.0, 0.0)])
+    assert set(p.direction) == {1}
+    assert (p.x[0], p.y[0]) == pytest.approx(start[:2])
+    assert (p.x[-1], p.y[-1]) == pytest.approx((10.0, 0.0), abs=1e-6)
+    assert min(p.x) >= start[0] - 1e-6  # never back towards the dropped waypoint
+
+
+def test_a_first_waypoint_beyond_the_reach_is_kept():
+    p = open_plan((-1.5, 0.0, 0.0), [(0.0, 1.0), (10.0, 0.0)])
+    near = np.hypot(np.asarray(p.x), np.asarray(p.y) - 1.0)
+    assert near.min() < 1e-6
+
+
+def test_waypoint_reached_m_zero_keeps_even_a_close_first_waypoint():
+    p = open_plan((0.3, 0.0, 0.0), [(0.0, 0.0, 0.0), (10.0, 0.0)], waypoint_reached_m=0.0)
+    assert min(np.hypot(np.asarray(p.x), np.asarray(p.y))) < 1e-6
+    assert -1 in p.direction  # back to it, as asked
+
+
+def test_the_last_waypoint_is_never_dropped():
+    p = open_plan((0.5, 0.0, 0.0), [(0.0, 0.0, 0.0)])
+    assert (p.x[-1], p.y[-1]) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert set(p.direction) == {-1}
+
+
+def test_both_strategies_drop_the_same_leading_waypoints():
+    """One rule (reached.first_unreached): the waypoints strategy's path starts the same way."""
+    amr = CASES["detour"].vehicle
+    for start in ((0.05, 0.03, 0.0), (3.0, 0.4, 0.0)):
+        req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(*start), strategy="waypoints",
+                          waypoints=[Pose2D(0.0, 0.0), Pose2D(10.0, 0.0)])
+        out = plan(req, amr, world=PlannerWorld(OPEN))
+        assert out.ok and set(out.path.direction) == {1}

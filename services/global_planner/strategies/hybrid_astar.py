@@ -1,7 +1,8 @@
 """The `hybrid_astar` strategy: a search over the world raster with the vehicle's motion primitives.
 
 Per leg (start -> each waypoint in turn; a waypoint without `psi` is reached
-heading along the line from the previous pose):
+heading along the line from the previous pose; leading waypoints the start has
+already reached are dropped by the rule the waypoints strategy uses, reached.py):
 
 - **State and primitives.** A node is a rear-axle pose (continuous x, y; the
   heading on a lattice of `n_bins` headings offset by the start heading). Six
@@ -12,7 +13,12 @@ heading along the line from the previous pose):
   precomputed per leg. Duplicate detection on (x, y, heading bin) cells of one
   primitive length.
 - **Costs.** Length, x `reverse_penalty` in reverse, + `direction_change_penalty_m`
-  per change of direction, + a little for steering and for changing it.
+  per change of direction, + a little for steering and for changing it, +
+  proximity: per metre up to `clearance_cost` more, rising linearly as the
+  outline's nearest cell comes from `preferred_clearance_m` to the nearest the
+  search may go (a per-cell map from the distance field, `setup`), so a route
+  keeps a margin where there is room and a tight bay costs at most
+  1 + clearance_cost per metre.
 - **Collisions.** The footprint's outline is sampled at the validator's
   points (footprint.outline_samples) every raster cell along each primitive;
   each point must lie on the per-world free map (`setup`: the cells whose
@@ -27,20 +33,33 @@ heading along the line from the previous pose):
   `_confinement`): a bay is searched out of, and the analytic expansion then
   finishes in the open aisle. Searching backward, a forward primitive is driven
   in reverse (costed so), and the result is reversed in time.
-- **Heuristic.** 1.3 x max(Euclidean distance, an 8-connected Dijkstra distance
+- **Heuristic.** 1.3 x max(Euclidean distance, an 8-connected Dijkstra cost
   to the goal on a coarse grid of cells a disk of the footprint's inscribed
-  radius fits, computed per leg by grid_search.py; within a few turning radii
-  of the goal also the obstacle-free Reeds-Shepp length, so a turnaround is
-  priced). A start the Dijkstra cannot reach is refused at once as unreachable.
+  radius fits, each metre priced 1 + the proximity cost estimated from the
+  body's half-width, computed per leg by grid_search.py; within a few turning
+  radii of the goal also the obstacle-free Reeds-Shepp length, so a turnaround
+  is priced), + for a node that is reversing min(h x (reverse_penalty - 1),
+  direction_change_penalty_m): it must reverse all the way or pay a cusp.
+  Without that term a vehicle stopped 0.45 m before pallets (every replan after
+  'blocked' starts so) expanded 18,495 nodes of reversing towards the goal
+  before it took the cusp; without the proximity in the grid the search
+  flooded every gap narrower than the preference. A start the Dijkstra cannot
+  reach is refused at once as unreachable.
 - **Analytic expansion.** Ever more often as the goal nears, the four shortest
   Reeds-Shepp words (reeds_shepp.py) from the node to the exact goal pose, up
   to six turning radii long and without a stub (a run of one direction shorter
-  than a primitive), are costed as the search costs and the cheapest clear one
-  ends the search.
+  than a primitive), are costed as the search costs (proximity included) and
+  the cheapest clear one ends the search.
 - **Smoothing.** Within each run of one direction, a chain of primitives is
-  replaced by a shorter single-direction Reeds-Shepp word between two of its
+  replaced by a cheaper (the search's cost, proximity included: a shortcut does
+  not cut back to the wall) single-direction Reeds-Shepp word between two of its
   poses when that word is collision-free (checked the same way), so the
   curvature stays within the limit and the path stays clear.
+- **Final straight.** The last waypoint is approached along a straight of
+  `final_straight_m` on its heading (forward, else in reverse) when that
+  straight is clear and the leg is longer than twice it; the search ends at the
+  straight's start. A path that turned in its last 0.18 m had the AMR arrive
+  0.3 rad off (the local planner completes on position).
 
 It gives up (PlanError, the reason names it) on a start or goal inside an
 obstacle, an unreachable goal, or the time budget / expansion cap spent.
@@ -172,13 +191,9 @@ def plan(inp: StrategyInput) -> DensePath:
         if math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < 1e-6 and abs(wrap(goal[2] - pose[2])) < 1e-6:
             continue
         straight = _Checks(ctx, inp).final_straight(pose, goal) if i == last else None
-        if straight is None:
-            leg = _Leg(ctx, inp, pose, goal, f"waypoints[{i}]", stats)
-            pieces += leg.smooth(leg.search())
-        else:
-            leg = _Leg(ctx, inp, pose, (straight.x, straight.y, straight.psi),
-                       f"the start of the straight to waypoints[{i}]", stats)
-            pieces += leg.smooth(leg.search()) + [straight]
+        target = goal if straight is None else (straight.x, straight.y, straight.psi)
+        leg = _Leg(ctx, inp, pose, target, f"waypoints[{i}]", stats, named=goal)
+        pieces += leg.smooth(leg.search()) + ([straight] if straight is not None else [])
         pose = goal
     if not pieces:
         raise PlanError("every waypoint is the start pose: nothing to plan")
@@ -263,10 +278,12 @@ class _Checks:
 class _Leg(_Checks):
     """One search from a pose to a goal pose."""
 
-    def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict) -> None:
+    def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict,
+                 named=None) -> None:
+        """`named`: the pose the refusals name when the search aims elsewhere (the final straight's start)."""
         super().__init__(ctx, inp)
         self.stats = stats
-        self.goal_name, self.real_goal = goal_name, goal
+        self.goal_name, self.real_goal = goal_name, named if named is not None else goal
         self._check_pose("start", start)
         self._check_pose(goal_name, goal)
         # Search from the end boxed in by the world: the hard manoeuvre is near it, and the analytic
