@@ -32,13 +32,12 @@ SEED = 0
 # The rows must paint this share of the field inside the headland (the headland itself is turning ground).
 INSIDE_HEADLAND_COVERED = 0.95
 KNOWN_FAILURES = {
-    "eval_parking_garage": "reverse into the bay: the robot leaves the cusp before its steering reaches the arc's "
-                           "curvature (1.05 R_min), ends the arc 0.25 m off and the error grows to 0.5 m along the "
-                           "bay; blocked beside the neighbour car, the replans cannot start there",
-    "eval_dead_end_turn": "the 0.9 m reverse arc (R 0.63 m) is driven as a chord to the cusp, which is taken by "
-                          "position alone (cusp_tolerance_m) 0.9 rad off its heading: no_feasible_trajectory",
-    "eval_field_coverage": "fishtail reverse leg: the tractor leaves the cusp with its steering on the wrong lock "
-                           "(7 s to swing at the reverse steering rate) and falls 1.6 m off the turn: off_route",
+    "eval_parking_garage": "reverse into the bay: the arc (1.05 R_min) needs 0.58 of the robot's 0.6 rad lock; "
+                           "the obstacle term of the bay's neighbours outweighs the path term, the robot "
+                           "understeers the arc by 0.1 rad, enters the bay 0.12 rad skewed and is held beside "
+                           "the neighbour car",
+    "eval_field_coverage": "completes within its criteria on seeds 0-2, but the straight forward samples paint "
+                           "94.4 % of the field inside the headland (< 95 %): not yet known which rows fall short",
 }
 
 

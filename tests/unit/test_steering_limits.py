@@ -107,3 +107,10 @@ def test_without_the_limit_the_same_corner_exit_runs_wide():
     # several metres past its route (9.8 m when this was written).
     overshoot, far_side = _corner_exit(math.pi)
     assert far_side > 3.0, (overshoot, far_side)
+
+
+def test_the_settle_limit_is_no_limit_for_a_change_of_rounding_size():
+    # delta_now = -1e-17 rad toward a straight path: a ~ 1e-18, b = 0, e = 0.4, v_top = 0.4, q = a + e / v_top ~ 1:
+    # the smaller root 2 e / (q + sqrt(q^2 - 4 a e / v_top)) = 0.8 / 2 = 0.4 = v_top, no limit below the top speed.
+    # The textbook (q - sqrt(q^2 - 4 a e / v_top)) / (2 a / v_top) cancelled to ~0 and held the vehicle at v_min.
+    assert steering_settle_limit(-1e-17, 0.0, 0.5, 0.7, 0.2, 0.2, 0.4, 0.05, 0.2) == pytest.approx(0.4)

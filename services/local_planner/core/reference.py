@@ -57,11 +57,16 @@ def projected_arc(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
 
 
 def arc_to_segment_end(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
-    """Arc length from the vehicle's projection to the end of the active segment [m]; with the pointer on the
-    segment's last waypoint, projected onto the segment's last leg (a vehicle short of the end is not at it)."""
-    end = int(pp.seg_end[pointer])
-    i = pointer if pointer < end else max(end - 1, int(pp.seg_start[pointer]))
-    return float(pp.s[end]) - projected_arc(pp, i, x, y)
+    """Arc length from the vehicle's projection to the end of the active segment [m]. The nearest waypoint (the
+    pointer) may lie ahead of the vehicle, the segment's last one included: then the leg before it is the one
+    projected onto (a vehicle short of the end is not at it)."""
+    start, end = int(pp.seg_start[pointer]), int(pp.seg_end[pointer])
+    i = min(pointer, end - 1)
+    if i > start:
+        p = pp.path
+        behind = (x - p.x[i]) * (p.x[i + 1] - p.x[i]) + (y - p.y[i]) * (p.y[i + 1] - p.y[i]) < 0.0
+        i -= int(behind)
+    return float(pp.s[end]) - projected_arc(pp, max(i, start), x, y)
 
 
 def reference_trajectory(
