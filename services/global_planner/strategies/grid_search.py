@@ -55,22 +55,6 @@ def rows_free(free, west_x, north_y, res, px, py):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True)
-def rows_free_at(free, west_x, north_y, res, x, y, dx, dy):  # pragma: no cover - compiled
-    """rows_free of the points (x + dx, y + dy): one node's primitives without building the arrays."""
-    rows, cols = free.shape
-    k, m = dx.shape
-    out = np.ones(k, dtype=np.bool_)
-    for i in range(k):
-        for j in range(m):
-            c = np.floor((x + dx[i, j] - west_x) / res)
-            r = np.floor((north_y - y - dy[i, j]) / res)
-            if r < 0 or r >= rows or c < 0 or c >= cols or not free[int(r), int(c)]:
-                out[i] = False
-                break
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def rows_worst(cost, west_x, north_y, res, px, py):  # pragma: no cover - compiled
     """Per row of the (k, m) point arrays: the largest `cost` cell under its points (inf off the raster)."""
     rows, cols = cost.shape
@@ -118,7 +102,6 @@ def warm_up() -> None:
     pts = np.zeros((1, 1))
     cost_to_go(np.ones((3, 3)), 1, 1, 1.0)
     rows_free(free, -1.5, 1.5, 1.0, pts, pts)
-    rows_free_at(free, -1.5, 1.5, 1.0, 0.0, 0.0, pts, pts)
     cost = np.zeros((3, 3))
     rows_worst(cost, -1.5, 1.5, 1.0, pts, pts)
     rows_worst_at(cost, -1.5, 1.5, 1.0, 0.0, 0.0, pts, pts)
