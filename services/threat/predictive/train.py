@@ -200,6 +200,8 @@ class Scores(NamedTuple):
     ade_cv: float
     fde_model: float
     fde_cv: float
+    ade_model_learned: float  # ADE on the samples the model predicted (nan: none)
+    ade_cv_learned: float
 
 
 def errors(model: MotionModel, samples: list[Sample]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -224,11 +226,17 @@ def score(model: MotionModel, samples: list[Sample]) -> dict[str, Scores]:
         if not idx:
             continue
         n = len(idx)
-        out[kind] = Scores(n, int(used[idx].sum()),
-                           math.fsum(float(v) for i in idx for v in em[i]) / (n * em.shape[1]),
-                           math.fsum(float(v) for i in idx for v in ec[i]) / (n * ec.shape[1]),
+        learned = [i for i in idx if used[i]]
+        per = em.shape[1]
+        out[kind] = Scores(n, len(learned),
+                           math.fsum(float(v) for i in idx for v in em[i]) / (n * per),
+                           math.fsum(float(v) for i in idx for v in ec[i]) / (n * per),
                            math.fsum(float(em[i, -1]) for i in idx) / n,
-                           math.fsum(float(ec[i, -1]) for i in idx) / n)
+                           math.fsum(float(ec[i, -1]) for i in idx) / n,
+                           math.fsum(float(v) for i in learned for v in em[i]) / (len(learned) * per)
+                           if learned else math.nan,
+                           math.fsum(float(v) for i in learned for v in ec[i]) / (len(learned) * per)
+                           if learned else math.nan)
     return out
 
 
@@ -273,9 +281,11 @@ def train(paths: list[Path], horizons: int = HORIZONS, step_s: float = HORIZON_S
 
 def print_scores(scores: dict[str, Scores], title: str) -> None:
     print(title)
-    print(f"{'kind':<11}{'samples':>8}{'learned':>8}{'ADE model':>11}{'ADE CV':>8}{'FDE model':>11}{'FDE CV':>8}")
+    print(f"{'kind':<11}{'samples':>8}{'learned':>8}{'ADE model':>11}{'ADE CV':>8}{'FDE model':>11}{'FDE CV':>8}"
+          f"{'ADE model|learned':>19}{'ADE CV|learned':>16}")
     for kind, s in scores.items():
-        print(f"{kind:<11}{s.n:>8}{s.learned:>8}{s.ade_model:>11.3f}{s.ade_cv:>8.3f}{s.fde_model:>11.3f}{s.fde_cv:>8.3f}")
+        print(f"{kind:<11}{s.n:>8}{s.learned:>8}{s.ade_model:>11.3f}{s.ade_cv:>8.3f}{s.fde_model:>11.3f}{s.fde_cv:>8.3f}"
+              f"{s.ade_model_learned:>19.3f}{s.ade_cv_learned:>16.3f}")
 
 
 def main(argv: list[str] | None = None) -> int:
