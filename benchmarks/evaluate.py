@@ -9,6 +9,8 @@ scenario (the driven paths of every seed and planner over the world).
 `--generated N [--seed S]` runs N generated worlds (`steerstack generate`'s
 families) instead of the suite. `--results` runs the suite (or the generated
 worlds) on every planner and writes benchmarks/RESULTS.md (`benchmarks.results`).
+`--crossings [--threat NAME ...] [--results]` compares threat implementations on
+the crossing scenarios (and writes RESULTS.md's crossings section).
 """
 
 from __future__ import annotations
@@ -79,6 +81,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("recordings/eval"), help="where the PNGs go")
     p.add_argument("--results", action="store_true",
                    help="run the suite (or --generated worlds) on all planners and write benchmarks/RESULTS.md")
+    p.add_argument("--crossings", action="store_true",
+                   help="compare the threat implementations (--threat, default every registered one) on the "
+                        "crossing scenarios (or the SCENARIOs given): collisions, e-brakes, time lost against the "
+                        "run without actors, minimum actor clearance; with --results also write that section of "
+                        "benchmarks/RESULTS.md")
     return p
 
 
@@ -95,6 +102,9 @@ def _results_argv(args) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
+    if args.crossings:
+        return results_md.crossings_command(args.threat, args.seeds, args.jobs,
+                                            results_md.RESULTS_MD if args.results else None, args.scenarios)
     if args.results:
         return results_md.main(_results_argv(args))
     seeds = args.seeds if args.seeds is not None else (1 if args.generated is not None else 3)

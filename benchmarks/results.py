@@ -7,32 +7,45 @@ times on this machine, the evaluator's real-time factor, and every run.
 With `--generated N` it runs N generated worlds (`steerstack generate`'s
 families) instead and writes the file's "Generated worlds" section: per
 family and planner the runs, passes, collisions, blocked worlds stopped
-safely and timeouts, and every failing run. Each writer replaces only its
-own part of the file (the generated section sits between two markers).
-The file is generated; edit this module, not the file.
+safely and timeouts, and every failing run. With `--crossings` it compares
+the threat implementations on the crossing scenarios (every suite scenario
+with actors) and writes the "Crossings" section: collisions, e-brakes, time
+lost against the same run without actors, minimum clearance to the actors.
+Each writer replaces only its own part of the file (the generated and the
+crossings sections sit between their markers). The file is generated; edit
+this module, not the file.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
+import math
 import os
 import platform
 import sys
 from pathlib import Path
 from typing import Sequence
 
+import msgspec
 import numpy as np
 
 from benchmarks.closed_loop import RunTrace
 from benchmarks.scenario_plot import plot_scenario
 from benchmarks.suite import (PLANNERS, Result, criteria_of, family_counts, family_of, generate_worlds,
                               jobs, real_time_factor, run_with_progress, worker_count)
+from common.config import ConfigError
 from common.scenario import Scenario, load_scenario, suite
+from services.threat import registry as threat_registry
+from services.vehicle_sim import collision
 
 RESULTS_MD = Path(__file__).resolve().parent / "RESULTS.md"
 GENERATED_BEGIN = "<!-- generated worlds: begin (steerstack evaluate --generated N --results) -->"
 GENERATED_END = "<!-- generated worlds: end -->"
+CROSSINGS_BEGIN = "<!-- crossings: begin (steerstack evaluate --crossings --results) -->"
+CROSSINGS_END = "<!-- crossings: end -->"
+CROSSINGS_PLANNER = "steerstack"  # the threat implementations are compared under steerstack's own planner
 
 
 def _mean(values) -> float | None:
@@ -259,17 +272,187 @@ def render_generated(results: Sequence[Result], traces: Sequence[RunTrace], coun
     return "\n".join(parts)
 
 
-def write_part(path: Path, suite_text: str | None = None, generated_text: str | None = None) -> None:
-    """Replace the suite part or the generated section of `path`, keeping the other as it was."""
-    old = path.read_text() if path.exists() else ""
-    old_suite, old_generated = old, ""
-    if GENERATED_BEGIN in old and GENERATED_END in old:
-        head, rest = old.split(GENERATED_BEGIN, 1)
-        block, tail = rest.split(GENERATED_END, 1)
-        old_suite, old_generated = head + tail.lstrip("\n"), GENERATED_BEGIN + block + GENERATED_END
-    parts = [(old_suite if suite_text is None else suite_text).strip("\n"),
-             old_generated if generated_text is None else generated_text]
+def crossing_scenarios() -> list[Scenario]:
+    """The crossing scenarios: every suite scenario with scripted actors (scenarios/README.md)."""
+    return [sc for sc in (load_scenario(name) for name in suite()) if sc.actors]
+
+
+def without_actors(scenario: Scenario) -> Scenario:
+    """The same scenario, seed for seed, with its actors removed: the run the time lost is measured against.
+    The actors draw from their own random stream (services/vehicle_sim/core.py), so the localization noise is
+    the same."""
+    return msgspec.structs.replace(scenario, actors=[])
+
+
+def min_actor_clearance(trace: RunTrace, scenario: Scenario) -> float | None:
+    """The smallest ground-truth distance (m) between the true footprint and any actor's disk over the run
+    (every 50 Hz truth sample; 0 when touching); None without actors."""
+    if not scenario.actors or not trace.x:
+        return None
+    corners = np.asarray(scenario.vehicle_profile().footprint_corners(), dtype=float)
+    radius = {a.id: a.radius_m for a in scenario.actors}
+    tracks = {actor_id: np.asarray(xy, dtype=float) for actor_id, xy in trace.actors.items()}
+    best = math.inf
+    for i in range(len(trace.x)):
+        fp = collision.place_footprint(corners, trace.x[i], trace.y[i], trace.psi[i])
+        disks = np.array([[*xy[i], radius[actor_id]] for actor_id, xy in tracks.items()])
+        best = min(best, max(collision.convex_to_disks_clearance(fp, disks), 0.0))
+    return best
+
+
+class CrossingRun(msgspec.Struct, frozen=True):
+    """One crossing run beside its actor-free twin (same scenario, implementation and seed)."""
+
+    result: Result
+    free_time_s: float  # the twin's mission time
+    free_outcome: str
+    min_actor_clearance_m: float | None
+
+    @property
+    def time_lost_s(self) -> float:
+        return self.result.metrics.time_s - self.free_time_s
+
+
+def run_crossings(scenarios: Sequence[Scenario], threats: Sequence[str], seeds: int, console,
+                  processes: int = 1) -> list[CrossingRun]:
+    """Each scenario x implementation x seed, with actors and without, under CROSSINGS_PLANNER."""
+    with_actors = jobs(scenarios, [CROSSINGS_PLANNER], seeds, threats=threats)
+    twins = [dataclasses.replace(job, scenario=without_actors(job.scenario)) for job in with_actors]
+    done = run_with_progress(with_actors + twins, console, processes)
+    runs = []
+    for job, (result, trace), (free, _) in zip(with_actors, done[:len(with_actors)], done[len(with_actors):]):
+        runs.append(CrossingRun(result, free.metrics.time_s, free.metrics.outcome,
+                                min_actor_clearance(trace, job.scenario)))
+    return runs
+
+
+def _min(values) -> float | None:
+    vals = [v for v in values if v is not None]
+    return min(vals) if vals else None
+
+
+def crossing_rows(runs: Sequence[CrossingRun], by_scenario: bool) -> list[list[str]]:
+    """Per implementation (and scenario): passes, collisions, e-brakes, time lost, minimum actor clearance."""
+    rows = []
+    keys = dict.fromkeys(((r.result.metrics.scenario if by_scenario else ""), r.result.metrics.threat)
+                         for r in runs)
+    for scenario, threat in keys:
+        rs = [r for r in runs if r.result.metrics.threat == threat
+              and (not by_scenario or r.result.metrics.scenario == scenario)]
+        ms = [r.result.metrics for r in rs]
+        lost = [r.time_lost_s for r in rs]
+        cells = [threat, f"{sum(r.result.passed for r in rs)}/{len(rs)}", str(sum(m.collisions for m in ms)),
+                 str(sum(m.ebrake_events for m in ms)), _f(float(np.mean(lost)), 1),
+                 _f(_min(r.min_actor_clearance_m for r in rs))]
+        if by_scenario:
+            cells = [scenario] + cells + [" / ".join(f"{x:.1f}" for x in lost),
+                                          " / ".join(str(m.ebrake_events) for m in ms),
+                                          "; ".join(sorted({w for r in rs for w in r.result.why}))[:120]]
+        else:
+            cells += [_f(float(np.sum(lost)), 1)]
+        rows.append(cells)
+    return rows
+
+
+def render_crossings(runs: Sequence[CrossingRun], seeds: int, command: str) -> str:
+    """The "Crossings" section, between its markers."""
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    names = list(dict.fromkeys(r.result.metrics.scenario for r in runs))
+    threats = list(dict.fromkeys(r.result.metrics.threat for r in runs))
+    odd_twins = sorted({f"{r.result.metrics.scenario} seed {r.result.metrics.seed} ({r.free_outcome})"
+                        for r in runs if r.free_outcome != "completed"})
+    parts = [
+        CROSSINGS_BEGIN,
+        "## Crossings: threat implementations compared",
+        "",
+        f"Generated by `{command}` on {stamp}. The crossing scenarios (every suite scenario with `[[actors]]`: "
+        f"{', '.join(f'`{n}`' for n in names)}) with the `{CROSSINGS_PLANNER}` planner and each threat "
+        f"implementation ({', '.join(f'`{t}`' for t in threats)}, `docs/threat-models.md`) over seeds "
+        f"0..{seeds - 1}, each run again with its actors removed (same scenario, implementation and seed).",
+        "",
+        "*collisions*: contacts of the true footprint with anything (must be 0); *e-brakes*: rising edges of the "
+        "threat service's emergency brake; *time lost*: the mission's time minus the same run's without actors "
+        "(s, mean over seeds; per seed in the second table); *min actor clearance*: the smallest ground-truth "
+        "distance from the true footprint to any actor's disk over the run (every 50 Hz sample), the least over "
+        "seeds; *pass*: the scenario's `[criteria]`.",
+        "",
+        _table(["implementation", "pass", "collisions", "e-brakes", "mean time lost s", "min actor clearance m",
+                "total time lost s"], crossing_rows(runs, by_scenario=False)),
+        "",
+        _table(["scenario", "implementation", "pass", "collisions", "e-brakes", "mean time lost s",
+                "min actor clearance m", "time lost per seed s", "e-brakes per seed", "why not (any seed)"],
+               crossing_rows(runs, by_scenario=True)),
+    ]
+    if odd_twins:
+        parts += ["", "Actor-free runs that did not complete (their time is the time limit): "
+                  + ", ".join(odd_twins) + "."]
+    parts.append(CROSSINGS_END)
+    return "\n".join(parts)
+
+
+MARKED_PARTS = {"generated": (GENERATED_BEGIN, GENERATED_END), "crossings": (CROSSINGS_BEGIN, CROSSINGS_END)}
+
+
+def write_part(path: Path, suite_text: str | None = None, generated_text: str | None = None,
+               crossings_text: str | None = None) -> None:
+    """Replace the suite part, the generated section or the crossings section of `path`, keeping the others."""
+    rest = path.read_text() if path.exists() else ""
+    old: dict[str, str] = {}
+    for key, (begin, end) in MARKED_PARTS.items():
+        if begin in rest and end in rest:
+            head, tail = rest.split(begin, 1)
+            block, tail = tail.split(end, 1)
+            old[key], rest = begin + block + end, head + tail.lstrip("\n")
+    new = {"generated": generated_text, "crossings": crossings_text}
+    parts = [(rest if suite_text is None else suite_text).strip("\n")]
+    parts += [old.get(key, "") if new[key] is None else new[key] for key in MARKED_PARTS]
     path.write_text("\n\n".join(part for part in parts if part) + "\n")
+
+
+def crossings_command(threats: Sequence[str] | None, seeds: int | None, jobs_flag: int,
+                      out: Path | None, names: Sequence[str] = ()) -> int:
+    """`steerstack evaluate --crossings [--threat NAME ...] [--results]`: the comparison table, printed; with
+    `out`, also written as that file's crossings section (nothing else in it changes)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=None if sys.stdout.isatty() else 200)  # a log file gets the whole table
+    try:
+        processes = worker_count(jobs_flag)
+        seeds_n = 3 if seeds is None else seeds
+        if seeds_n < 1:
+            raise ValueError(f"--seeds {seeds_n} out of range: at least 1")
+        known = threat_registry.implementations()
+        chosen = list(dict.fromkeys(threats or sorted(known, key=lambda n: (n != threat_registry.DEFAULT, n))))
+        for name in chosen:
+            threat_registry.get(name)  # an unknown name fails here, listing the known ones
+        scenarios = [load_scenario(n) for n in names] if names else crossing_scenarios()
+        bare = [sc.name for sc in scenarios if not sc.actors]
+        if bare:
+            raise ValueError(f"--crossings: {', '.join(bare)} has no [[actors]] (nothing crosses)")
+    except (ValueError, ConfigError) as exc:
+        print(f"steerstack evaluate: {exc}", file=sys.stderr)
+        return 2
+    runs = run_crossings(scenarios, chosen, seeds_n, console, processes)
+    for by_scenario in (False, True):
+        header = (["scenario"] if by_scenario else []) + ["implementation", "pass", "coll", "e-brakes",
+                                                           "mean lost s", "min actor clr m"]
+        header += ["lost per seed s", "e-brakes per seed", "why not"] if by_scenario else ["total lost s"]
+        table = Table(title="crossings" + (" per scenario" if by_scenario else ""))
+        for col in header:
+            table.add_column(col)
+        for row in crossing_rows(runs, by_scenario):
+            table.add_row(*row)
+        console.print(table)
+    if out is not None:
+        flags = "".join(f" --threat {t}" for t in threats or [])
+        flags += f" --seeds {seeds}" if seeds is not None else ""
+        flags += f" --jobs {jobs_flag}" if jobs_flag != 1 else ""
+        flags += "".join(f" {n}" for n in names)
+        write_part(out, crossings_text=render_crossings(runs, seeds_n, f"steerstack evaluate --crossings{flags} "
+                                                                       "--results"))
+        console.print(f"wrote the crossings section of {out}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -284,7 +467,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="where the generated worlds' files go (default recordings/worlds/generated-<seed>)")
     p.add_argument("--out", type=Path, default=RESULTS_MD, help="the Markdown file to write")
     p.add_argument("--plots", type=Path, default=Path("recordings/eval"), help="where the per-scenario PNGs go")
+    p.add_argument("--crossings", action="store_true",
+                   help="run the crossing scenarios on each threat implementation and write the 'Crossings' section")
+    p.add_argument("--threat", action="append", metavar="NAME",
+                   help="with --crossings: an implementation to compare (repeat; default every registered one)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.crossings:
+        return crossings_command(args.threat, args.seeds, args.jobs, args.out)
     try:
         processes = worker_count(args.jobs)
         seeds = args.seeds if args.seeds is not None else (1 if args.generated else 3)
