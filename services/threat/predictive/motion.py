@@ -41,7 +41,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from services.threat.predictive.tracker import NS, Track
+from services.threat.predictive.tracker import Track
 
 KINDS = ("pedestrian", "vehicle")
 FEATURES = (
@@ -212,7 +212,3 @@ def cv_prediction(track: Track, horizons_s: np.ndarray) -> Prediction:
     """Constant velocity with no learned uncertainty (no model file)."""
     h = np.concatenate([[0.0], horizons_s])
     return Prediction(track.x.v * h, track.y.v * h, np.zeros_like(h), False)
-
-
-def track_age_s(track: Track, t_ns: int) -> float:
-    return max(t_ns - track.stamp_ns, 0) * NS

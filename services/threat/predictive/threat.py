@@ -38,6 +38,7 @@ import msgspec
 import numpy as np
 from msgspec import Meta
 
+from common.config import ConfigError
 from common.schemas import MAX_TILE_FRAMES, Obstacle, PerceivedObstacles, VehicleState
 from common.vehicle import VehicleProfile
 from common.world import StaticMap
@@ -224,8 +225,7 @@ def cv_prediction_of(ob: Obstacle, horizons_s: np.ndarray, sigma_cv: np.ndarray)
 
 
 def load_model(mp: ModelParams) -> MotionModel | None:
-    from common.config import ConfigError
-
+    """The model file `mp` names (None with use_model = false); ConfigError names model_file."""
     if not mp.use_model:
         return None
     path = mp.model_file or str(motion.SHIPPED)

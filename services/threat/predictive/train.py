@@ -25,6 +25,7 @@ the same recordings give the same bytes on any machine (`--check SHA256`).
 from __future__ import annotations
 
 import argparse
+import bisect
 import hashlib
 import math
 import sys
@@ -36,7 +37,7 @@ import numpy as np
 from common.schemas import PerceivedObstacles
 from recording.readback import read_messages
 from services.threat.predictive import motion
-from services.threat.predictive.motion import FEATURES, KINDS, MotionModel, features, kind_index
+from services.threat.predictive.motion import FEATURES, KINDS, MotionModel, features
 from services.threat.predictive.tracker import Track, TrackerParams, Tracks, step
 
 HORIZON_STEP_S = 0.25
@@ -57,8 +58,6 @@ class Sample(NamedTuple):
 
 def _interp(times: list[int], xy: list[tuple[float, float]], t_ns: int) -> tuple[float, float] | None:
     """Measured position at t_ns, linear between the bracketing measurements, None across a gap."""
-    import bisect
-
     i = bisect.bisect_left(times, t_ns)
     if i < len(times) and times[i] == t_ns:
         return xy[i]
