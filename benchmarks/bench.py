@@ -10,6 +10,7 @@ BENCHES = {
     "pipeline": "benchmarks.pipeline_bench",  # cross-process latencies, recorder completeness
     "threat": "benchmarks.threat_bench",  # tile + assessment per cycle (200 x 200 tile), over the planner's cycle
     "global": "benchmarks.global_bench",  # global planner strategies on their required cases (bay, dead end, ...)
+    "fleet": "benchmarks.fleet_bench",  # one process per service serving N vehicles: missed cycles, cycle p99, CPU
 }
 
 
