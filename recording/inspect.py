@@ -16,6 +16,15 @@ order. Exit status: 0 readable and consistent, 1 the recorder's counts
 disagree with a file, a publisher's sequence shows drops, or the e-brake
 response has a safety defect (a moving trajectory under the flag, or a flag
 that rose and fell with no zero-velocity trajectory), 2 unreadable.
+
+Recordings of one run made on both sides (the vehicle's recorder and the
+edge's, docs/deploy.md), each FILE one side with its rotated continuations
+(recording/merge.py): `--merge OUT.mcap` writes one recording holding every
+message once (the same (key, header.seq, payload) recorded on both sides is
+kept once); `--compare` prints per key the messages on each side, those only
+one side has, each side's largest gap and sequence drops, then the keys only
+one side has (the vehicle-local ones). Exit status of both: 0 done, 2 a file
+unreadable or the output present.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ from pathlib import Path
 import msgspec
 
 from recording.ebrake import LatencyStats, VehicleEbrake, ebrake_vehicles, read_and_analyze
+from recording.merge import Comparison, compare, merge
 from recording.readback import RecordingSummary, TopicSummary, recording_files, summary
 
 _INFO_FIELDS = ("recording_path", "scenario", "scenario_path", "descriptor", "software_version", "git_describe",
@@ -174,7 +184,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("files", type=Path, nargs="+", metavar="FILE",
                         help="recording; one first file brings its rotated continuations along")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout instead of the report")
+    both = parser.add_mutually_exclusive_group()
+    both.add_argument("--merge", type=Path, metavar="OUT", help="merge the FILEs (one per side: vehicle, edge) "
+                                                               "into OUT, every message once")
+    both.add_argument("--compare", action="store_true", help="compare the FILEs (one per side) key by key")
     args = parser.parse_args(argv)
+    if args.merge or args.compare:
+        return _sides(args, parser)
     files = recording_files(args.files[0]) if len(args.files) == 1 else args.files
     try:
         s = summary(files)
@@ -195,6 +211,51 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join([text, *render_ebrake(reports, t0_ns)]))
     defects = any(r.defects() for r in reports)
     return 0 if consistent and not defects else 1
+
+
+def render_comparison(c: Comparison) -> str:
+    """The --compare report: per key each side's count, only-here count, largest gap and drops."""
+    names = [chr(ord("A") + i) for i in range(len(c.files))]
+    lines = [f"{n}: {f}" for n, f in zip(names, c.files)]
+    head = ["key", *(f"{n}_messages" for n in names), *(f"only_{n}" for n in names),
+            *(f"{n}_max_gap_s" for n in names), *(f"{n}_seq_dropped" for n in names)]
+    rows = [tuple(head)]
+    show = lambda v, fmt="{}": "-" if v is None else fmt.format(v)  # noqa: E731
+    for k in c.keys:
+        rows.append((k.key, *map(str, k.counts), *map(str, k.only), *(show(g, "{:.3f}") for g in k.max_gap_s),
+                     *(show(d) for d in k.seq_dropped)))
+    lines += _table(rows, left=1)
+    for n, keys in zip(names, c.only_keys):
+        lines.append(f"keys only in {n}: {len(keys)}" + (f" ({', '.join(keys)})" if keys else ""))
+    for i, n in enumerate(names):
+        lines.append(f"messages only in {n}: {sum(k.only[i] for k in c.keys)}")
+    return "\n".join(lines)
+
+
+def _sides(args, parser: argparse.ArgumentParser) -> int:
+    if len(args.files) < 2 or (args.compare and len(args.files) != 2):
+        parser.error("--merge takes two or more FILEs and --compare two: one recording per side")
+    sides = [recording_files(f) for f in args.files]
+    missing = [str(f[0]) for f in sides if not f[0].exists()]
+    if missing:
+        print(f"inspect: {missing[0]}: no such file", file=sys.stderr)
+        return 2
+    try:
+        if args.compare:
+            c = compare(sides)
+            print(json.dumps(msgspec.to_builtins(c)) if args.json else render_comparison(c))
+            return 0
+        command = "steerstack inspect " + " ".join(str(f) for f in args.files) + f" --merge {args.merge}"
+        r = merge(sides, args.merge, command_line=command)
+    except (OSError, ValueError) as exc:  # an existing output, an unreadable input
+        print(f"inspect: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(msgspec.to_builtins(r)))
+    else:
+        print(f"merged {' + '.join(map(str, r.read))} messages into {r.out}: {r.written} written, "
+              f"{r.duplicates} recorded on more than one side")
+    return 0
 
 
 if __name__ == "__main__":
