@@ -5,6 +5,7 @@ constant velocity on held-out tracks (ADE and FDE over 0.25 .. 1.5 s), training 
 from __future__ import annotations
 
 import hashlib
+import shutil
 
 import msgspec
 import numpy as np
@@ -44,10 +45,12 @@ def test_the_model_beats_constant_velocity_on_held_out_tracks(small_sets):
         assert scores[kind].ade_model < scores[kind].ade_cv and scores[kind].fde_model < scores[kind].fde_cv
 
 
-def test_training_is_reproducible_to_the_byte(small_sets):
+def test_training_is_reproducible_to_the_byte_whatever_the_file_is_called(small_sets, tmp_path):
     fit, _ = small_sets
+    renamed = tmp_path / "another-name.mcap"
+    shutil.copyfile(fit, renamed)
     first, _ = train.train([fit])
-    second, _ = train.train([fit])
+    second, _ = train.train([renamed])
     assert first.to_bytes() == second.to_bytes()
 
 

@@ -6,10 +6,11 @@
    again around every horizon h_k later (a gap of at most MAX_GAP_S); its
    target is the measured position at t + h_k (linear between measurements)
    minus the track's filtered position, its features those of motion.py.
-3. Tracks are split by a hash of their file, stream and id: one in
-   VALIDATION_EVERY is held out. Per kind and horizon a ridge regression (RIDGE on the
-   standardized features, the bias unpenalized) of the residual over
-   constant velocity, in the track's frame, is fitted on the rest.
+3. Tracks are split by a hash of their stream (key and first stamp) and
+   id, never of a file name: one in VALIDATION_EVERY is held out. Per kind
+   and horizon a ridge regression (RIDGE on the standardized features, the
+   bias unpenalized) of the residual over constant velocity, in the track's
+   frame, is fitted on the rest.
 4. On the held-out tracks: the model with its fallback against constant
    velocity from the same tracks, ADE (mean over the horizons) and FDE (the
    last horizon) in metres; a kind whose model does not beat constant
@@ -51,7 +52,7 @@ VALIDATION_EVERY = 4  # one track in four is held out
 
 
 class Sample(NamedTuple):
-    group: tuple[str, str, int]  # (file, stream key, track id)
+    group: tuple[str, int, int]  # (stream key, its first stamp, track id): the data's, not the file's name
     track: Track
     target: np.ndarray  # (H, 2) measured displacement from the track's filtered position [m]
 
@@ -68,8 +69,8 @@ def _interp(times: list[int], xy: list[tuple[float, float]], t_ns: int) -> tuple
     return x0 + w * (x1 - x0), y0 + w * (y1 - y0)
 
 
-def streams(paths: list[Path]) -> list[tuple[str, str, list[PerceivedObstacles]]]:
-    """(file, key, messages in stamp order) per perception stream, sorted by file then key."""
+def streams(paths: list[Path]) -> list[tuple[str, list[PerceivedObstacles]]]:
+    """(key, messages in stamp order) per perception stream, in file order then by key."""
     out = []
     for path in paths:
         by_key: dict[str, list[PerceivedObstacles]] = {}
@@ -78,14 +79,14 @@ def streams(paths: list[Path]) -> list[tuple[str, str, list[PerceivedObstacles]]
                 by_key.setdefault(rec.key, []).append(rec.message)
         for key in sorted(by_key):
             msgs = sorted(by_key[key], key=lambda m: (m.header.stamp_ns, m.header.seq))
-            out.append((path.name, key, msgs))
+            out.append((key, msgs))
     return out
 
 
 def collect(paths: list[Path], horizons_s: np.ndarray, params: TrackerParams = TrackerParams()) -> list[Sample]:
     samples = []
     offsets = [int(round(h * 1e9)) for h in horizons_s]
-    for name, key, msgs in streams(paths):
+    for key, msgs in streams(paths):
         measured: dict[str, tuple[list[int], list[tuple[float, float]]]] = {}
         for m in msgs:
             for ob in m.obstacles:
@@ -104,12 +105,12 @@ def collect(paths: list[Path], horizons_s: np.ndarray, params: TrackerParams = T
                 if any(p is None for p in future):
                     continue
                 target = np.array([(p[0] - tr.x.p, p[1] - tr.y.p) for p in future])
-                samples.append(Sample((name, key, tr.id), tr, target))
+                samples.append(Sample((key, msgs[0].header.stamp_ns, tr.id), tr, target))
     return samples
 
 
 def split(samples: list[Sample]) -> tuple[list[Sample], list[Sample]]:
-    def held_out(group: tuple[str, str, int]) -> bool:  # a hash, not the order: ids repeat by kind per episode
+    def held_out(group: tuple[str, int, int]) -> bool:  # a hash, not the order: ids repeat by kind per episode
         return hashlib.sha256(repr(group).encode()).digest()[0] % VALIDATION_EVERY == 0
 
     held = {g for g in {s.group for s in samples} if held_out(g)}
