@@ -49,6 +49,10 @@ from services.threat.predictive.motion import MotionModel, Prediction, at_times,
 from services.threat.predictive.tracker import NS, Track, TrackerParams, Tracks, finite, step
 
 
+CV_HORIZONS_S = np.arange(1, 7) * kernels.PREDICTION_STEP_S  # use_model = false: the points constant velocity is
+# interpolated between (exact: it is linear)
+
+
 class ModelParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """The `[model]` table (README.md, "Parameters")."""
 
@@ -102,8 +106,7 @@ class PredictiveThreat:
         self.model_sha256 = motion_model.sha256 if motion_model is not None else ""
         self.frames = mp.frames
         self.frame_step_s = mp.frame_step_s if mp.frames > 1 else 0.0
-        self.horizons_s = motion_model.horizons_s if motion_model is not None else \
-            np.arange(1, 7) * kernels.PREDICTION_STEP_S
+        self.horizons_s = motion_model.horizons_s if motion_model is not None else CV_HORIZONS_S
 
     # -- the contract ------------------------------------------------------------------
     def initial_state(self) -> PredictiveState:
