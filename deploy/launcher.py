@@ -69,6 +69,9 @@ LOG_TAIL_LINES = 15
 ProgressCallback = Callable[[str, str, float], None]
 
 
+RUN_DIR_ENV = "STEERSTACK_RUN_DIR"  # the run directory, given to every child
+
+
 class LaunchError(RuntimeError):
     """A process did not start: it exited, or its liveliness token did not appear in time."""
 
@@ -351,8 +354,6 @@ class Deployment:
         args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
         if self.scenario is not None:
             args += ["--scenario", self.scenario.source]
-        if proc.service_name == "mission_manager":
-            args += ["--state-dir", str(self.run_dir / "state")]  # a restart within the run resumes its mission
         if proc.service_name == "recorder":
             out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")
             self.recordings[name or proc.name] = out
@@ -378,6 +379,9 @@ class Deployment:
     def _popen(self, child: Child) -> None:
         name, scheduling = child.name, child.scheduling
         env = dict(os.environ, PYTHONUNBUFFERED="1", **lifeline.parent_pid_env())
+        # Where a service may keep state across its restarts within this run (the mission manager's
+        # --state-dir default): an environment variable, so a process that knows nothing of it is unaffected.
+        env[RUN_DIR_ENV] = str(self.run_dir.resolve())
         # Children import the stack from this checkout even when it is not installed.
         env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO_ROOT), env.get("PYTHONPATH", "")) if p)
         if self.on_progress:

@@ -11,6 +11,7 @@ inside a Zenoh callback can deadlock the session.
 from __future__ import annotations
 
 import argparse
+import os
 import queue
 import threading
 import time
@@ -56,10 +57,11 @@ def add_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
         action="store_true",
         help="start the scenario's mission once the vehicle state and the global planner are seen",
     )
+    run_dir = os.environ.get("STEERSTACK_RUN_DIR")  # set by steerstack launch for its children
     parser.add_argument(
-        "--state-dir", type=Path,
+        "--state-dir", type=Path, default=Path(run_dir) / "state" if run_dir else None,
         help="keep each vehicle's mission state here; a restarted mission manager resumes from it "
-             "(steerstack launch gives its run directory)",
+             "(default under steerstack launch: the run's state/ directory)",
     )
     return parser
 

@@ -49,7 +49,7 @@ def launched(tmp_path_factory):
             assert time.monotonic() < deadline, "".join(lines)
         match = next(ENDPOINT.search(line) for line in lines if "operator:" in line)
         assert match, "".join(lines)
-        yield match.group(1)
+        yield match.group(1), rec
     finally:
         proc.send_signal(signal.SIGINT)
         try:
@@ -79,6 +79,7 @@ def status_until(endpoint: str, want: str, timeout_s: float = 60.0) -> str:
 
 
 def test_status_load_start_and_abort_against_the_default_launch(launched):
+    launched, rec = launched
     code, text = cli(launched, "status")
     assert code == 0 and text.startswith("amr1  IDLE"), text
     code, text = cli(launched, "load", SCENARIO, "--mission-id", "op1")
@@ -87,5 +88,6 @@ def test_status_load_start_and_abort_against_the_default_launch(launched):
     assert code == 0 and "ok: planning" in text, text
     text = status_until(launched, "ACTIVE/EXECUTING/FORWARD")
     assert "mission op1" in text and "task 1/1 route" in text, text
+    assert list(rec.glob("*/state/mission-amr1.json")), "the launch keeps the mission state in its run directory"
     code, text = cli(launched, "abort")
     assert code == 0 and "(now IDLE)" in text, text

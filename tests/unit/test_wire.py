@@ -108,9 +108,16 @@ def test_direction_values_are_plus_or_minus_one():
         ThreatAssessment(H, severity=0.0, danger=False, direction=2)
 
 
-def test_tile_size_must_match_rows_cols_and_itemsize():
-    with pytest.raises(ValueError, match=r"SdfTile.data has 20 bytes, rows \* cols \* itemsize = 2 \* 3 \* 4 = 24"):
+def test_tile_size_must_match_frames_rows_cols_and_itemsize():
+    with pytest.raises(ValueError, match=r"SdfTile.data has 20 bytes, frames \* rows \* cols \* itemsize = "
+                                         r"1 \* 2 \* 3 \* 4 = 24"):
         msgspec.structs.replace(tile(), data=bytes(20))
+    two = msgspec.structs.replace(tile(), data=bytes(48), frames=2, frame_step_s=0.25)  # time-indexed frames
+    assert two.frames == 2
+    with pytest.raises(ValueError, match=r"frame_step_s = 0.0 must be > 0 with 2 frames"):
+        msgspec.structs.replace(two, frame_step_s=0.0)
+    with pytest.raises(ValueError, match=r"Expected `int` <= 32"):
+        msgspec.json.decode(msgspec.json.encode(two).replace(b'"frames":2', b'"frames":33'), type=SdfTile)
     with pytest.raises(ValueError, match="rows, cols = 0, 3 must both be >= 1"):
         SdfTile(header=H, center_x=0.0, center_y=0.0, resolution_m=0.1, rows=0, cols=3, data=b"")
 
