@@ -287,9 +287,9 @@ def scene_update(latest: dict[str, msgspec.Struct], box: FootprintBox, log_ns: i
 
 
 def sdf_grid(tile: SdfTile, log_ns: int) -> Grid:
-    """The tile as a foxglove.Grid: rows flipped to south-first, pose at the south-west corner.
-    (A decoded tile holds exactly rows * cols float32 cells: common.schemas checks it.)"""
-    cells = np.frombuffer(tile.data, dtype="<f4").reshape(tile.rows, tile.cols)
+    """The tile's present (frame 0) as a foxglove.Grid: rows flipped to south-first, pose at the south-west corner.
+    (A decoded tile holds exactly frames * rows * cols float32 cells: common.schemas checks it.)"""
+    cells = np.frombuffer(tile.data, dtype="<f4").reshape(tile.frames, tile.rows, tile.cols)[0]
     half_w, half_h = tile.cols * tile.resolution_m / 2, tile.rows * tile.resolution_m / 2
     return Grid(
         timestamp=timestamp(log_ns),

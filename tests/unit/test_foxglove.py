@@ -176,3 +176,20 @@ def test_malformed_and_foreign_samples_draw_nothing():
     assert visualizer.observe(keys.SDF.for_vehicle(V), _encode(_tile(1, 1, [0.0], vehicle="v2")), 5) == []
     with pytest.raises(ValueError):
         Visualizer(BOX, max_rate_hz=0.0)
+
+
+def test_a_time_indexed_tile_shows_its_present_frame():
+    import numpy as np
+
+    from common.schemas import Header, SdfTile
+    from services.recorder.viz import sdf_grid
+
+    frames = np.zeros((3, 2, 4), dtype=np.float32)
+    frames[0, 0, 0] = 1.0  # the present: north-west cell
+    frames[2] = 0.5  # a later prediction, not drawn
+    tile = SdfTile(header=Header(vehicle="v", seq=0, stamp_ns=0), center_x=0.0, center_y=0.0, resolution_m=0.5,
+                   rows=2, cols=4, data=frames.tobytes(), frames=3, frame_step_s=0.25)
+    grid = decode_viz(sdf_grid(tile, 0))
+    one_frame = decode_viz(sdf_grid(SdfTile(header=tile.header, center_x=0.0, center_y=0.0, resolution_m=0.5,
+                                            rows=2, cols=4, data=frames[0].tobytes()), 0))
+    assert bytes(grid.data) == bytes(one_frame.data) and len(grid.data) == 2 * 4 * 4
