@@ -54,11 +54,11 @@ def missed_cycles(stamps_ns: list[int], period_ns: int, start_ns: int, end_ns: i
     """Cycles of one stream missed in the window [start_ns, end_ns).
 
     The stream's slots are periods laid from its first stamp in the window, that stamp in the middle of
-    its slot (so jitter under half a period neither loses nor gains a cycle): slot k is
-    [first + (k - 1/2) period, first + (k + 1/2) period), for every slot wholly before end_ns. A slot with
-    no stamp is a missed cycle: a cycle that started more than half a period late leaves its own slot
-    empty unless the next cycle fills it, and a cycle more than one period late always empties one; a
-    stream that stops misses every slot after. No stamp at all in the window: every period is missed.
+    its slot: slot k is [first + (k - 1/2) period, first + (k + 1/2) period), for every slot that ends by
+    end_ns. A slot with no stamp is a missed cycle. So jitter under half a period costs nothing; a
+    cycle more than half a period late between two on time empties its slot (and doubles the next); one
+    more than a period late always empties one; a loop slower than its rate empties one per period it
+    loses; a stream that stops misses every slot after. No stamp in the window: every period is missed.
     """
     if period_ns <= 0 or end_ns <= start_ns:
         raise ValueError(f"period_ns {period_ns} must be > 0 and the window [{start_ns}, {end_ns}) not empty")
@@ -157,11 +157,14 @@ def fleet_scenario(duration_s: float, obstacles: int) -> str:
 SERVICES = ("recorder", "vehicle_sim", "threat", "global_planner", "local_planner", "mission_manager")
 
 
-def fleet_descriptor(vehicles: list[str], scenario: Path, services: tuple[str, ...] = SERVICES) -> str:
+def fleet_descriptor(vehicles: list[str], scenario: Path, services: tuple[str, ...] = SERVICES,
+                     recorder_params: Path | None = None) -> str:
     """A descriptor as deploy/descriptors/fleet.toml, one process per service for every vehicle; the
     mission manager starts each vehicle's mission itself."""
     extra = {"threat": "start_timeout_s = 120.0", "local_planner": "start_timeout_s = 180.0",
              "mission_manager": 'args = ["--autostart"]'}
+    if recorder_params is not None:
+        extra["recorder"] = f"args = {json.dumps(['--params', str(recorder_params)])}"
     scheduling = {"recorder": "background", "vehicle_sim": "realtime", "threat": "realtime",
                   "local_planner": "realtime"}
     lines = [f"vehicles = {json.dumps(vehicles)}", f"scenario = {json.dumps(str(scenario))}", 'name = "fleet_bench"',
@@ -243,7 +246,7 @@ def summarize_loops(stats: list[dict]) -> dict:
 
 
 def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, services: tuple[str, ...] = SERVICES,
-        settle_s: float = 3.0, progress=print) -> dict:
+        viz_hz: float | None = None, settle_s: float = 3.0, progress=print) -> dict:
     from common.bus import Bus, BusConfig
     from deploy.descriptor import load_descriptor
     from deploy.launcher import Deployment, LaunchError
@@ -252,7 +255,11 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     scenario = workdir / "fleet_bench.toml"
     scenario.write_text(fleet_scenario(duration_s, obstacles))
     desc_path = workdir / "fleet_bench_descriptor.toml"
-    desc_path.write_text(fleet_descriptor(vehicles, scenario, services))
+    recorder_params = None
+    if viz_hz is not None:  # the recorder's Foxglove viz rate (services/recorder/README.md)
+        recorder_params = workdir / "recorder.toml"
+        recorder_params.write_text(f"viz_rate_hz = {viz_hz!r}\n")
+    desc_path.write_text(fleet_descriptor(vehicles, scenario, services, recorder_params))
 
     def started(name: str, event: str, s: float) -> None:
         progress(f"  {event:8s} {name}" + (f" ({s:.1f} s)" if event == "alive" else ""))
@@ -306,11 +313,15 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     result["cpu_share"] = {name: round(cpu_share(ticks0[name], ticks1[name], wall_s, clk), 3)
                            for name in pids if ticks0[name] is not None and ticks1[name] is not None}
     result["cpu_share_total"] = round(sum(result["cpu_share"].values()), 3)
+    result["cpu_share_per_vehicle"] = {name: round(share / n_vehicles, 4) for name, share in result["cpu_share"].items()
+                                       if name not in ("router", "bench")}
     result["load_average"] = [round(x, 2) for x in load]
     result["crashed"] = crashed
     result["window_s"] = round(wall_s, 3)
+    result["viz_hz"] = viz_hz
     result["command"] = " ".join(["steerstack bench fleet", f"--vehicles {n_vehicles}", f"--duration {duration_s:g}",
-                                  f"--obstacles {obstacles}"])
+                                  f"--obstacles {obstacles}", *(f"--without {s}" for s in SERVICES if s not in services),
+                                  *([f"--viz-hz {viz_hz:g}"] if viz_hz is not None else [])])
     result["services_report"] = analyse(got.samples, vehicles, start_ns, end_ns, dep, services)
     return result
 
@@ -402,6 +413,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--obstacles", type=int, default=20, help="pedestrians in the hall (default 20)")
     p.add_argument("--without", action="append", default=[], choices=SERVICES,
                    help="leave a service out (e.g. the recorder); repeatable")
+    p.add_argument("--viz-hz", type=float, help="the recorder's viz_rate_hz (default: its own, 10 per vehicle and "
+                                                 "topic; 0: no Foxglove viz topics)")
     p.add_argument("--keep", type=Path, help="keep the run's files (logs, recording) in this directory")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
@@ -411,15 +424,17 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--duration {args.duration}: must be in [1, 3600] s")
     if not 0 <= args.obstacles <= 500:
         p.error(f"--obstacles {args.obstacles}: must be in [0, 500]")
+    if args.viz_hz is not None and not 0.0 <= args.viz_hz <= 100.0:
+        p.error(f"--viz-hz {args.viz_hz}: must be in [0, 100]")
     services = tuple(s for s in SERVICES if s not in args.without)
     logs.configure("warning")
     say = (lambda m: print(m, file=sys.stderr)) if args.json else print
     if args.keep:
         args.keep.mkdir(parents=True, exist_ok=True)
-        result = run(args.vehicles, args.duration, args.obstacles, args.keep, services, progress=say)
+        result = run(args.vehicles, args.duration, args.obstacles, args.keep, services, args.viz_hz, progress=say)
     else:
         with tempfile.TemporaryDirectory(prefix="fleet-bench-") as tmp:
-            result = run(args.vehicles, args.duration, args.obstacles, Path(tmp), services, progress=say)
+            result = run(args.vehicles, args.duration, args.obstacles, Path(tmp), services, args.viz_hz, progress=say)
     print(json.dumps(result) if args.json else render(result))
     return 0
 
