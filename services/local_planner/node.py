@@ -45,7 +45,7 @@ from services.local_planner.core import (
     emergency_trajectory,
     load_params,
 )
-from services.local_planner.wire import path_in, state_in, status_msg, threat_in, tile_in, trajectory_msg
+from services.local_planner.wire import path_in, state_in, status_msg, threat_in, tile_frames_in, trajectory_msg
 
 AgeS = Annotated[float, Meta(gt=0.0, le=10.0)]
 
@@ -230,7 +230,7 @@ class PlannerNode:
         inputs = PlannerInputs(
             state=state_in(snap.state) if snap.state is not None else None,
             path=self.path_of(snap.path) if snap.path is not None else None,
-            tile=tile_in(snap.sdf) if snap.sdf is not None else None,
+            tile=tile_frames_in(snap.sdf, cycle_ns) if snap.sdf is not None else None,
             threat=threat_in(threat) if threat is not None else ThreatIn(),
             active=active, emergency=decision.emergency, unavailable=decision.unavailable,
         )

@@ -27,6 +27,7 @@ from services.local_planner.core import (
     VehicleStateIn,
     path_from_lists,
 )
+from services.local_planner.core.frames import tile_age_s
 from services.local_planner.core.planner import PlanOutput, TrajectoryOut
 
 
@@ -35,11 +36,24 @@ def state_in(m: VehicleState) -> VehicleStateIn:
 
 
 def tile_in(m: SdfTile) -> TileIn:
-    # frames * rows * cols * 4 == len(data) is a wire invariant (SdfTile.__post_init__, docs/wire-rules.md).
-    data = np.frombuffer(m.data, dtype=np.float32).reshape(m.frames, m.rows, m.cols)
-    # Time-indexed frames taken as their cell-wise maximum: every predicted position counts at every step
-    # (safe, and stricter than reading each step's own frame).
+    """One frame, for a consumer that cannot read frames (the evaluator's baseline planners): a time-indexed
+    tile's cell-wise maximum, every predicted position at every time (docs/wire-rules.md: safe, and stricter)."""
+    data = _cells(m)
     return TileIn(data[0] if m.frames == 1 else data.max(axis=0), m.center_x, m.center_y, m.resolution_m)
+
+
+def tile_frames_in(m: SdfTile, cycle_ns: int) -> TileIn:
+    """The tile as the planner core reads it at the cycle `cycle_ns`: every frame (each rollout step reads its
+    own, core/frames.py) and its age from the two recorded stamps, so replay reads the same frames. One frame
+    is the tile exactly as `tile_in` gives it."""
+    data = _cells(m)
+    return TileIn(data[0], m.center_x, m.center_y, m.resolution_m, frames=data if m.frames > 1 else None,
+                  frame_step_s=m.frame_step_s, age_s=tile_age_s(cycle_ns, m.header.stamp_ns))
+
+
+def _cells(m: SdfTile) -> np.ndarray:
+    # frames * rows * cols * 4 == len(data) is a wire invariant (SdfTile.__post_init__, docs/wire-rules.md).
+    return np.frombuffer(m.data, dtype=np.float32).reshape(m.frames, m.rows, m.cols)
 
 
 def path_in(m: GlobalPath):

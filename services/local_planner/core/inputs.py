@@ -37,12 +37,21 @@ class PathIn:
 
 @dataclass(frozen=True)
 class TileIn:
-    """Vehicle-centred cost tile, row 0 north (paper VI-A)."""
+    """Vehicle-centred cost tile, row 0 north (paper VI-A), possibly time-indexed (docs/wire-rules.md,
+    "Time-indexed tiles"): frame k is the cost predicted k * frame_step_s after the tile's stamp, which is
+    age_s before the cycle; a rollout point t s into the cycle reads the frame of t + age_s (core/frames.py)."""
 
-    data: np.ndarray  # (rows, cols) float32, 0 free .. 1 obstacle
+    data: np.ndarray  # (rows, cols) float32, 0 free .. 1 obstacle: frame 0, the cost at the tile's stamp
     center_x: float
     center_y: float
     resolution_m: float
+    frames: np.ndarray | None = None  # (frames, rows, cols) float32 with frames[0] == data; None: one frame
+    frame_step_s: float = 0.0  # s between frames (> 0 with frames)
+    age_s: float = 0.0  # cycle time - the tile's stamp [s], from recorded stamps only (>= 0)
+
+    @property
+    def n_frames(self) -> int:
+        return 1 if self.frames is None else int(self.frames.shape[0])
 
 
 @dataclass(frozen=True)

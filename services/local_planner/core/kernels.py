@@ -59,6 +59,30 @@ def tile_index(tile: np.ndarray, levels: int, sat: np.ndarray | None = None) -> 
     return TileIndex(row_max, sat)
 
 
+class FramesIndex(NamedTuple):
+    """A time-indexed tile as the sweep reads it: one TileIndex per frame, stacked; frame f's is
+    (row_max[f], sat[f]). Built a frame at a time (`index_frames`): a frame no step reads is never indexed."""
+
+    row_max: np.ndarray  # (frames, levels * rows, cols) float32
+    sat: np.ndarray  # (frames, rows + 1, cols + 1) int32
+
+    def frame(self, f: int) -> TileIndex:
+        return TileIndex(self.row_max[f], self.sat[f])
+
+
+def frames_index(frames: int, rows: int, cols: int, levels: int) -> FramesIndex:
+    """Unbuilt buffers of a FramesIndex (`index_frames` fills them)."""
+    return FramesIndex(np.empty((frames, levels * rows, cols), np.float32), np.empty((frames, rows + 1, cols + 1),
+                                                                                      np.int32))
+
+
+def index_frames(stack: np.ndarray, index: FramesIndex, lo: int, hi: int) -> None:
+    """Index frames lo..hi-1 of a C-contiguous (frames, rows, cols) float32 stack into `index`; each frame is a
+    C-contiguous 2D tile, the type a one-frame tile has, so no kernel compiles for it."""
+    for f in range(lo, hi):
+        index_tile(stack[f], index.sat[f], index.row_max[f])
+
+
 @nb.njit(cache=True, nogil=True)
 def free_cell_integral(tile, out):  # pragma: no cover - compiled
     """out[r, c] = number of non-free cells in tile[:r, :c]; out is (rows+1, cols+1) int32."""
@@ -275,10 +299,33 @@ def sweep_candidates(  # pragma: no cover - compiled
     use_shortcut, peak_threshold,
     out_cmax, out_imax, out_cobs, out_status,  # (Nc,)
 ):
-    """Stage 6 sweep: c_k = max over the body's cells, hard cut at 1.0, C_obs (VI-B, VI-D)."""
-    rows = sat.shape[0] - 1
-    cols = row_max.shape[1]
-    levels = row_max.shape[0] // rows
+    """Stage 6 sweep over one frame: c_k = max over the body's cells, hard cut at 1.0, C_obs (VI-B, VI-D)."""
+    _sweep(traj_x, traj_y, traj_psi, n_steps, row_max.reshape((1, row_max.shape[0], row_max.shape[1])),
+           sat.reshape((1, sat.shape[0], sat.shape[1])), np.zeros(n_steps, np.int64), tile_cx, tile_cy, res,
+           fp_x, fp_y, fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs, out_status)
+
+
+@nb.njit(cache=True, nogil=True)
+def sweep_candidates_framed(  # pragma: no cover - compiled
+    traj_x, traj_y, traj_psi, n_steps,
+    row_max, sat,                   # (frames, ...) one TileIndex per frame, stacked (`FramesIndex`)
+    step_frame,                     # (n_steps,) int64: the frame swept point k + 1 reads (core/frames.py)
+    tile_cx, tile_cy, res, fp_x, fp_y, fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold,
+    out_cmax, out_imax, out_cobs, out_status,
+):
+    """Stage 6 sweep over a time-indexed tile: as `sweep_candidates`, point k + 1 read in frame step_frame[k]."""
+    _sweep(traj_x, traj_y, traj_psi, n_steps, row_max, sat, step_frame, tile_cx, tile_cy, res, fp_x, fp_y,
+           fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs, out_status)
+
+
+@nb.njit(cache=True, nogil=True)
+def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_cx, tile_cy, res, fp_x, fp_y,
+           fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs,
+           out_status):  # pragma: no cover - compiled
+    """Both sweeps: the same arithmetic whatever the frame, so one frame gives the one-frame sweep's bits."""
+    rows = sat3.shape[1] - 1
+    cols = row_max3.shape[2]
+    levels = row_max3.shape[1] // rows
     level_of = np.zeros(cols + 1, np.int64)  # the table level an interval of n cells is read at
     for n in range(2, cols + 1):
         k = level_of[n - 1]
@@ -293,6 +340,8 @@ def sweep_candidates(  # pragma: no cover - compiled
         c_sum = 0.0
         status = STATUS_FEASIBLE
         for k in range(n_steps):
+            row_max = row_max3[step_frame[k]]
+            sat = sat3[step_frame[k]]
             x = traj_x[i, k + 1]
             y = traj_y[i, k + 1]
             cpsi = math.cos(traj_psi[i, k + 1])
@@ -360,7 +409,11 @@ def warm_up() -> None:
     tx, ty, tpsi, tdelta = (np.zeros((nc, n + 1)) for _ in range(4))
     rollout_candidates(0.0, 0.0, 0.0, 0.0, rates, v, n, 0.1, 1.0, 0.5, ref, ref, tx, ty, tpsi, tdelta, np.empty(nc))
     fp = np.zeros(1)
-    sweep_candidates(
-        tx, ty, tpsi, n, index.row_max, index.sat, 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0, True, 0.5,
-        np.empty(nc), np.empty(nc, np.int64), np.empty(nc), np.empty(nc, np.int64),
-    )
+    outs = (np.empty(nc), np.empty(nc, np.int64), np.empty(nc), np.empty(nc, np.int64))
+    sweep_candidates(tx, ty, tpsi, n, index.row_max, index.sat, 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0, True, 0.5, *outs)
+    stack = np.zeros((2, 4, 4), np.float32)
+    framed = frames_index(2, 4, 4, 2)
+    for frames in (stack, np.frombuffer(stack.tobytes(), np.float32).reshape(stack.shape)):  # in process, wire
+        index_frames(frames, framed, 0, 2)
+    sweep_candidates_framed(tx, ty, tpsi, n, framed.row_max, framed.sat, np.zeros(n, np.int64), 0.0, 0.0, 0.1, fp,
+                            fp, 0.0, 0.0, 0.0, True, 0.5, *outs)

@@ -24,6 +24,7 @@ from services.local_planner.core.candidates import candidate_rates, return_rate_
 from services.local_planner.core.completion import CompletionResult, evaluate_completion, is_behind, progress_metric
 from services.local_planner.core.cost import Costs, evaluate_costs
 from services.local_planner.core.footprint import Footprint, vehicle_footprint
+from services.local_planner.core.frames import frames_valid, step_frames
 from services.local_planner.core.inputs import PathIn, PlannerInputs, ThreatIn, TileIn, VehicleStateIn
 from services.local_planner.core.longitudinal import (
     BrakingDecision,
@@ -292,7 +293,7 @@ class Planner:
         travel = s.psi + (math.pi if direction < 0 else 0.0)
         speed = s.v * direction  # speed along the active direction
         t1 = clock()
-        index = self._tile_integral(tile)
+        index, framed = self._tile_integral(tile)
         blockage = blockage_ahead(pp, ptr, s.x, s.y, tile, index, self.footprint(tile.resolution_m),
                                   self.params.context.corridor_half_width_m, self._blockage_horizon(s.v))
         L, goal = self._lookahead(pp, limits, tile, s, ptr, travel, blockage)
@@ -327,7 +328,7 @@ class Planner:
         t4 = clock()
         ro = self._rollouts(s, direction, speed, d_eff, v_along, ref)
         t5 = clock()
-        table, traj = self._select(ro, ref, tile, index, goal, L, d_eff)
+        table, traj = self._select(ro, ref, tile, index, framed, goal, L, d_eff)
         t6 = clock()
         completion, st = self._completion(pp, st, s, goal, travel)
         t7 = clock()
@@ -387,7 +388,7 @@ class Planner:
         if tile is None:
             return REASON_NO_SDF
         if (tile.data.ndim != 2 or tile.data.dtype != np.float32 or not tile.resolution_m > 0.0
-                or not math.isfinite(tile.center_x) or not math.isfinite(tile.center_y)):
+                or not math.isfinite(tile.center_x) or not math.isfinite(tile.center_y) or not frames_valid(tile)):
             return REASON_INVALID_SDF
         return ""
 
@@ -448,10 +449,17 @@ class Planner:
         t_s = speed / veh.comfort_decel_mps2 + ctx.reaction_time_s
         return int(min(n_horizon, max(math.ceil(t_s / dt), math.ceil(0.5 / dt))))
 
-    def _tile_integral(self, tile: TileIn) -> kernels.TileIndex:
-        """The tile as the sweep reads it (its row maxima and free-cell integral), once per cycle."""
-        data = np.ascontiguousarray(tile.data)
-        return kernels.tile_index(data, self.footprint(tile.resolution_m).levels, self._ws.sat(*data.shape))
+    def _tile_integral(self, tile: TileIn) -> tuple[kernels.TileIndex, kernels.FramesIndex | None]:
+        """The tile as the sweep reads it (its row maxima and free-cell integral), once per cycle: frame 0's index
+        (the blockage search reads the tile as it is now), and for a time-indexed tile the stack it belongs to,
+        whose later frames stage 6 indexes as far as its steps reach (`_select`)."""
+        levels = self.footprint(tile.resolution_m).levels
+        if tile.frames is None:
+            data = np.ascontiguousarray(tile.data)
+            return kernels.tile_index(data, levels, self._ws.sat(*data.shape)), None
+        framed = kernels.frames_index(*tile.frames.shape, levels)
+        kernels.index_frames(tile.frames, framed, 0, 1)
+        return framed.frame(0), framed
 
     def _braking(self, pp: PreparedPath, ptr: int, speed: float, s: VehicleStateIn, direction: int, travel: float,
                  goal: LookaheadGoal, threat: ThreatIn, blockage: Blockage | None) -> tuple[float, BrakingDecision]:
@@ -554,17 +562,23 @@ class Planner:
                          status)
 
     def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, index: kernels.TileIndex,
-                goal: LookaheadGoal, L: float, d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
-        """Stage 6: footprint SDF sweep, hard cut, route corridor, cost terms, adaptive weights, choice.
+                framed: kernels.FramesIndex | None, goal: LookaheadGoal, L: float,
+                d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
+        """Stage 6: footprint SDF sweep (each point in its own frame of a time-indexed tile), hard cut, route
+        corridor, cost terms, adaptive weights, choice.
 
         The trajectory is None when no candidate is feasible."""
         ctx, opt = self.params.context, self.params.optimizer
         fp = self.footprint(tile.resolution_m)
         n_steps, tx, ty, tpsi = ro.n_steps, ro.x, ro.y, ro.psi
-        kernels.sweep_candidates(tx, ty, tpsi, n_steps, index.row_max, index.sat, float(tile.center_x),
-                                 float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
-                                 bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max, ro.i_max, ro.c_obs,
-                                 ro.status)
+        where = (float(tile.center_x), float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy,
+                 fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max, ro.i_max, ro.c_obs, ro.status)
+        if framed is None:
+            kernels.sweep_candidates(tx, ty, tpsi, n_steps, index.row_max, index.sat, *where)
+        else:
+            frame_of = step_frames(tile, n_steps, opt.dt_s)
+            kernels.index_frames(tile.frames, framed, 1, int(frame_of.max(initial=0)) + 1)  # frame 0 is indexed already
+            kernels.sweep_candidates_framed(tx, ty, tpsi, n_steps, framed.row_max, framed.sat, frame_of, *where)
         # The corridor: a vehicle already outside it (a detour's end, a localization jump) may keep its
         # deviation, never grow it, so it can always steer back; it never empties the candidates by itself.
         n_check = self._corridor_steps(abs(float(ro.v_signed[0])), ref.n_horizon)
