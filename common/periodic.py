@@ -18,6 +18,19 @@ import time
 from typing import Callable
 
 
+def advance(slot_t: float, started: float, now: float, period_s: float) -> tuple[float, int]:
+    """After a tick of slot `slot_t` that started at `started` and ended at `now`: the next tick's slot and
+    the slots missed. This tick is missed if it started more than a period after its slot (preempted,
+    or the wait overslept); a slot still more than a period late at `now` is skipped, and missed: the
+    schedule restarts at `now` instead of bursting to catch up."""
+    missed = 1 if started - slot_t > period_s else 0
+    next_t = slot_t + period_s
+    if next_t < now - period_s:
+        missed += int((now - next_t) / period_s)
+        next_t = now
+    return next_t, missed
+
+
 class PeriodicLoop:
     def __init__(self, name: str, period_s: float, tick: Callable[[int], None], log, *, first_delay_s: float = 0.0,
                  stats_every_s: float = 10.0):
@@ -54,11 +67,7 @@ class PeriodicLoop:
                 self._log.exception("tick_failed", loop=self._thread.name)
             i += 1
             now = time.monotonic()
-            missed = 1 if started - next_t > self.period_s else 0  # preempted, or the wait overslept
-            next_t += self.period_s
-            if next_t < now - self.period_s:
-                missed += int((now - next_t) / self.period_s)  # the slots more than a period late, skipped
-                next_t = now
+            next_t, missed = advance(next_t, started, now, self.period_s)
             self._count(now - started, missed)
             if now >= report_t:
                 self._report()

@@ -19,6 +19,7 @@ from benchmarks.fleet_bench import (
     summarize_loops,
     within_tick_steps,
 )
+from common.periodic import advance
 from common.scenario import load_scenario
 from deploy.descriptor import load_descriptor
 
@@ -110,3 +111,15 @@ def test_the_generated_world_and_descriptor_load(tmp_path):
     assert all(desc.vehicles_of(p) == vehicles for p in desc.process)
     (mm,) = [p for p in desc.process if p.name == "mission_manager"]
     assert mm.args == ["--autostart"]
+
+
+def test_the_loops_own_count_of_missed_slots():
+    # on time: the next slot follows, nothing missed
+    assert advance(1.0, 1.001, 1.01, 0.1) == (pytest.approx(1.1), 0)
+    # started 0.15 s after its slot (more than a period): this tick is missed
+    assert advance(1.0, 1.15, 1.16, 0.1) == (pytest.approx(1.1), 1)
+    # a 0.35 s tick from its slot at 0.3: slots 0.4 and 0.5 are more than a period late at 0.65, skipped;
+    # the schedule restarts at 0.65 (the next tick stands in for the slot at 0.6)
+    assert advance(0.3, 0.3, 0.65, 0.1) == (pytest.approx(0.65), 2)
+    # a tick that overran by less than a period: the next one runs at once to catch up, nothing missed
+    assert advance(0.3, 0.3, 0.48, 0.1) == (pytest.approx(0.4), 0)
