@@ -48,6 +48,7 @@ from services.local_planner.core import (
 from services.local_planner.wire import path_in, state_in, status_msg, threat_in, tile_frames_in, trajectory_msg
 
 AgeS = Annotated[float, Meta(gt=0.0, le=10.0)]
+STALE_COMMAND = "stale_command"
 
 
 class StalenessLimits(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
@@ -56,6 +57,9 @@ class StalenessLimits(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     state_max_age_s: AgeS = 0.2  # older: stop ("stale_state"), the pose is unknown
     sdf_max_age_s: AgeS = 0.3  # older: stop ("stale_sdf"), stale safety input is never free space
     threat_max_age_s: AgeS = 0.5  # older: severity and danger unknown (the SDF still gates)
+    # Older: stop ("stale_command"), the route kept; the mission manager heartbeats its command at 2 Hz, so this
+    # is ten heartbeats missed: a mission manager gone (or cut off) for good, not a late message or two.
+    command_timeout_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 5.0
 
 
 @dataclass(frozen=True)
@@ -71,13 +75,15 @@ class Snapshot:
     state_age_s: float = 0.0
     sdf_age_s: float = 0.0
     threat_age_s: float = 0.0
+    command_age_s: float = 0.0
 
 
 @dataclass(frozen=True)
 class Decision:
     """What the node decided about its inputs before planning; every output records it (InputRefs)."""
 
-    unavailable: str = ""  # "" or the stale input that stops the vehicle: "stale_state" | "stale_sdf"
+    # "" or the stale input that stops the vehicle: "stale_state" | "stale_sdf" | "stale_command"
+    unavailable: str = ""
     emergency: bool = False  # the latched e-brake flag or the assessment's own flag
     use_threat: bool = True  # False: the assessment is too old to use
 
@@ -88,6 +94,10 @@ def decide(snap: Snapshot, ebrake_active: bool, limits: StalenessLimits) -> Deci
         unavailable = "stale_state"
     elif snap.sdf is not None and snap.sdf_age_s > limits.sdf_max_age_s:
         unavailable = "stale_sdf"
+    elif snap.command is not None and snap.command_age_s > limits.command_timeout_s:
+        # Stopped as any unavailable input stops it: the planner state, and with it the route, is kept, so the
+        # next fresh command drives on from where it stopped (an inactive command still reads "inactive").
+        unavailable = STALE_COMMAND
     # An old assessment's emergency flag still counts: dropping it could only make the vehicle less careful.
     emergency = ebrake_active or (snap.threat is not None and snap.threat.emergency)
     use_threat = snap.threat is not None and snap.threat_age_s <= limits.threat_max_age_s

@@ -91,7 +91,7 @@ class VehicleChannel:
         age = lambda k: now_s - snap[k].received_s if snap[k] is not None else 0.0  # noqa: E731
         return Snapshot(state=msg("state"), path=msg("path"), sdf=msg("sdf"), threat=msg("threat"),
                         command=msg("command"), ebrake=msg("ebrake"), state_age_s=age("state"),
-                        sdf_age_s=age("sdf"), threat_age_s=age("threat"))
+                        sdf_age_s=age("sdf"), threat_age_s=age("threat"), command_age_s=age("command"))
 
     # -- the e-brake bypass (Zenoh callback thread) ------------------------
     def _on_ebrake(self, msg: EmergencyBrake) -> None:

@@ -53,6 +53,7 @@ class Feeder:
         self.pub_eb = bus.publisher(keys.EBRAKE.for_vehicle(V), express=True)
         self.send_sdf = True
         self.send_state = True
+        self.send_cmd = True
         self._stop = threading.Event()
         self.tile = np.zeros((100, 100), np.float32).tobytes()
         n = 200
@@ -71,7 +72,8 @@ class Feeder:
             if k % 5 == 0:
                 if self.send_sdf:
                     self.pub_sdf.put(SdfTile(self.st["sdf"].header(), 1.0, 0.0, 0.05, 100, 100, self.tile))
-                self.pub_cmd.put(PlannerCommand(self.st["cmd"].header(), True, "precision_arrival", "r1"))
+                if self.send_cmd:
+                    self.pub_cmd.put(PlannerCommand(self.st["cmd"].header(), True, "precision_arrival", "r1"))
             if k % 50 == 0:
                 self.pub_path.put(self.path)
             k += 1
@@ -230,6 +232,26 @@ def test_stale_state_stops_the_vehicle(planner_process):
     finally:
         feeder.send_state = True
     assert wait_for(lambda: trajs[-1][1].source == "optimizer", 3)
+
+
+def test_a_command_that_stops_coming_stops_the_vehicle_and_a_fresh_one_resumes_the_route(planner_process):
+    """The mission manager's command aged by receipt: past command_timeout_s (5 s by default) the planner
+    publishes a stop trajectory, reason stale_command, recorded in its InputRefs (replay gives the core the
+    same decision); the route is kept, and the next command drives on along it."""
+    proc, bus, feeder, trajs, statuses, log_path = planner_process
+    assert wait_for(lambda: trajs and trajs[-1][1].source == "optimizer", 5)
+    feeder.send_cmd = False
+    try:
+        assert wait_for(lambda: trajs[-1][1].reason == "stale_command", 10)
+        stop = trajs[-1][1]
+        assert stop.source == "stop" and all(v == 0.0 for v in stop.v)
+        assert stop.inputs.unavailable == "stale_command" and stop.inputs.command_seq >= 0
+        assert wait_for(lambda: statuses and statuses[-1].reason == "stale_command", 3)
+        assert statuses[-1].route_id == "r1"  # the route is kept
+    finally:
+        feeder.send_cmd = True
+    assert wait_for(lambda: trajs[-1][1].source == "optimizer", 3)
+    assert trajs[-1][1].inputs.unavailable == "" and statuses[-1].route_id == "r1"
 
 
 def test_trajectory_decodes_against_schema(planner_process):
