@@ -15,6 +15,11 @@ Cases (`--case`, repeatable; default `paper`):
   posts on a 0.8 m lattice (0.6 m clear between neighbours, the AMR's
   width), 200 x 200 cells of 0.05 m, a 0.3 m inflation ramp.
 
+`--frames N` gives each case a time-indexed tile of N frames 0.25 s apart, 0.1 s old at the cycle
+(docs/wire-rules.md, "Time-indexed tiles"): frame k is the case's tile with every cell moved 2k cells east
+(the obstacles drifting at 1.6-0.4 m/s, by resolution), so each frame has its own index and each rollout step
+reads its own frame.
+
 Prints p50/p99/max per stage and per cycle and the process's peak memory;
 `--json` prints one JSON object per case (one line each). The tile is indexed
 from scratch each cycle (its row maxima and summed-area table are rebuilt
@@ -36,6 +41,7 @@ tests assert none of them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import resource
@@ -183,6 +189,19 @@ def dense_case(n_candidates: int = 25, sdf_shortcut: bool = True) -> Case:
 
 
 BUILDERS = {"paper": paper_case, "parking": parking_case, "dense": dense_case}
+FRAME_STEP_S, FRAME_AGE_S, FRAME_SHIFT_CELLS = 0.25, 0.1, 2
+
+
+def with_frames(case: Case, n_frames: int) -> Case:
+    """The case on a time-indexed tile of n_frames frames (see the module docstring); 1: the case itself."""
+    if n_frames == 1:
+        return case
+    tile = case.inputs.tile
+    stack = np.ascontiguousarray(np.stack([np.roll(tile.data, FRAME_SHIFT_CELLS * k, axis=1)
+                                           for k in range(n_frames)]))
+    framed = TileIn(stack[0], tile.center_x, tile.center_y, tile.resolution_m, frames=stack,
+                    frame_step_s=FRAME_STEP_S, age_s=FRAME_AGE_S)
+    return dataclasses.replace(case, inputs=dataclasses.replace(case.inputs, tile=framed))
 
 
 # -- the reference --------------------------------------------------------------------------------------------
@@ -306,6 +325,7 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
         "steps": d.n_steps,
         "footprint": f"{v.length_m:.2f} m x {v.width_m:.2f} m body on {res:g} m cells",
         "tile_cells": list(inputs.tile.data.shape),
+        "frames": inputs.tile.n_frames,
         "feasible": d.n_feasible,
         "chosen": d.chosen,
         "reason": out.trajectory.reason,
@@ -329,7 +349,8 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
 
 def print_table(r: dict) -> None:
     print(f"planner cycle, {r['case']} case: {r['candidates']} candidates x {r['steps']} steps, {r['footprint']}, "
-          f"{r['tile_cells'][0]} x {r['tile_cells'][1]} tile, {r['cycles']} cycles, "
+          f"{r['tile_cells'][0]} x {r['tile_cells'][1]} tile" + (f" x {r['frames']} frames" if r["frames"] > 1 else "")
+          + f", {r['cycles']} cycles, "
           f"shortcut={'on' if r['sdf_shortcut'] else 'off'}")
     print(f"  feasible {r['feasible']}/{r['candidates']}, chosen {r['chosen']}"
           + (f", stop: {r['reason']}" if r["reason"] else ""))
@@ -361,8 +382,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cycles", type=int, default=2000)
     ap.add_argument("--reference", action="store_true", help="also time the compiled stages 5-6 reference")
     ap.add_argument("--compare-sweep", action="store_true", help="also run with the sweep shortcut off, side by side")
+    ap.add_argument("--frames", type=int, default=1, help="a time-indexed tile of this many frames (default 1)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    if not 1 <= args.frames <= 32:
+        ap.error(f"--frames {args.frames} must be in [1, 32]")
     if not 1 <= args.candidates <= 4096:
         ap.error(f"--candidates {args.candidates} must be in [1, 4096]")
     if not 1 <= args.cycles <= 1_000_000:
@@ -372,9 +396,9 @@ def main(argv: list[str] | None = None) -> int:
     reference = Reference() if args.reference else None
     results = []
     for name in names:
-        r = run(BUILDERS[name](args.candidates, True), args.cycles, reference)
+        r = run(with_frames(BUILDERS[name](args.candidates, True), args.frames), args.cycles, reference)
         if args.compare_sweep:
-            r["full_sweep"] = run(BUILDERS[name](args.candidates, False), args.cycles)
+            r["full_sweep"] = run(with_frames(BUILDERS[name](args.candidates, False), args.frames), args.cycles)
         results.append(r)
     by_case = {r["case"]: r for r in results}
     for r in results:

@@ -17,6 +17,11 @@ search: unknown is not reported as blocked, the sweep's hard cut still treats
 it as not free). The footprint cost of every (point, offset) pose is the
 stage 6 sweep kernel itself, each pose a one-step track; the poses, and the
 corridor's distances to the route, are compiled (`route_kernels`).
+
+A time-indexed tile is searched in frame 0, the cost at the tile's stamp: the question is what blocks the
+route now (a wall, a parked van, a pedestrian standing on it), which is braked for comfortably; where a
+moving obstacle will be is the stage 6 sweep's, each rollout step in its own frame. Reading later frames here
+would brake for every crossing's whole predicted path as if it were a wall.
 """
 
 from __future__ import annotations

@@ -20,6 +20,10 @@ footprint centre, so every cell it reads is in the pixel window of that disk
 (plus one cell of margin for rounding). When the window is inside the tile and
 holds no non-free cell, c_k = 0.0 without the row sweep; any other case runs
 it, so results equal the full sweep bit for bit.
+
+A time-indexed tile (core/frames.py) has one such index per frame, stacked (`FramesIndex`), and
+`sweep_candidates_framed` reads swept point k + 1 in its step's frame; both sweeps are `_sweep`, so one frame
+gives the one-frame sweep's bits.
 """
 
 from __future__ import annotations
