@@ -1,4 +1,4 @@
-"""Scenario files: world, vehicle, start, mission, dynamic actors, noise.
+"""Scenario files: world, vehicle, start, mission, dynamic actors, noise; or a fleet sharing one world.
 
 The format is documented in `scenarios/README.md`; this module is its
 validator. Coordinates are ENU metres, headings radians. A file that does not
@@ -7,6 +7,7 @@ validate fails at load with the field path and the allowed range.
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -250,14 +251,37 @@ class Criteria(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     extra_seeds: Annotated[int, Meta(ge=0, le=100)] = 0  # more seeds than the suite's (random worlds)
 
 
-class Scenario(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    name: str
-    vehicle: str  # profile name (common/vehicles) or a path to a profile TOML
-    world: World
+VehicleId = Annotated[str, Meta(pattern=r"^[A-Za-z0-9_\-]+$")]  # a key chunk (common/keys.py)
+
+
+class FleetVehicle(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One vehicle of a fleet scenario (`[[fleet]]`): its own start, mission and profile in the shared world.
+
+    `actors` are scripted actors this vehicle meets: its simulator runs them in its own view (scenarios/README.md).
+    """
+
+    id: VehicleId
     start: Start
     mission: Mission
+    vehicle: str = ""  # profile; "": the scenario's `vehicle`
+    actors: list[Actor] = []
+
+
+class Scenario(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """One vehicle's scenario, or with `fleet` a shared world whose vehicles each have a start and mission.
+
+    A fleet scenario has no top-level `start` / `mission` / `actors`; `for_vehicle(id)` gives each vehicle's
+    single-vehicle view (what every service and the evaluator understand).
+    """
+
+    name: str
+    world: World
+    vehicle: str = ""  # profile name (common/vehicles) or a path to a profile TOML; required without a fleet
+    start: Start | None = None  # required without a fleet
+    mission: Mission | None = None  # required without a fleet
     description: str = ""
     actors: list[Actor] = []
+    fleet: list[FleetVehicle] = []
     noise: Noise = Noise()
     perception: Perception = Perception()
     time_limit_s: Annotated[float, Meta(gt=0.0, le=3600.0)] = 120.0
@@ -267,6 +291,42 @@ class Scenario(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     criteria: Criteria | None = None  # None: not in the evaluation suite; judged by Criteria()'s defaults
     # Where the scenario file lives (set by load_scenario; resolves grid files).
     source: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.fleet:
+            for what, value in (("vehicle", self.vehicle), ("start", self.start), ("mission", self.mission)):
+                if not value:
+                    raise ValueError(f"{what} is required (or give each vehicle its own in [[fleet]] entries)")
+            return
+        for what, value in (("start", self.start), ("mission", self.mission), ("actors", self.actors)):
+            if value:
+                raise ValueError(f"a fleet scenario gives each vehicle its own {what} in its [[fleet]] entry; "
+                                 f"drop the top-level {what}")
+        seen: set[str] = set()
+        for i, entry in enumerate(self.fleet):
+            if entry.id in seen:
+                raise ValueError(f"fleet[{i}].id {entry.id!r} names a vehicle twice")
+            seen.add(entry.id)
+            if not (entry.vehicle or self.vehicle):
+                raise ValueError(f"fleet[{i}].vehicle: no profile (give it, or the top-level vehicle)")
+
+    def vehicle_ids(self) -> list[str]:
+        """The fleet's vehicle ids in file order ([] for a single-vehicle scenario)."""
+        return [entry.id for entry in self.fleet]
+
+    def for_vehicle(self, vehicle: str) -> Scenario:
+        """This vehicle's single-vehicle view: its start, mission, profile and actors in the shared world.
+
+        A single-vehicle scenario is every vehicle's view (each vehicle gets the same start and mission).
+        """
+        if not self.fleet:
+            return self
+        entry = next((e for e in self.fleet if e.id == vehicle), None)
+        if entry is None:
+            raise ConfigError(f"vehicle {vehicle!r} is not in the fleet of scenario {self.name!r} "
+                              f"(its vehicles: {', '.join(self.vehicle_ids())})")
+        return msgspec.structs.replace(self, vehicle=entry.vehicle or self.vehicle, start=entry.start,
+                                       mission=entry.mission, actors=list(entry.actors), fleet=[])
 
     def vehicle_profile(self) -> VehicleProfile:
         ref = self.vehicle
@@ -283,12 +343,30 @@ NOISE_PRESETS = {
 
 
 def available() -> list[str]:
-    return named_files(SCENARIO_DIR)
+    """The single-vehicle scenarios in scenarios/ (fleet scenarios: `fleet_available()`)."""
+    return [name for name in named_files(SCENARIO_DIR) if not _is_fleet_file(SCENARIO_DIR / f"{name}.toml")]
+
+
+def fleet_available() -> list[str]:
+    """The fleet scenarios in scenarios/ (a file with `[[fleet]]` entries)."""
+    return [name for name in named_files(SCENARIO_DIR) if _is_fleet_file(SCENARIO_DIR / f"{name}.toml")]
+
+
+def _is_fleet_file(path: Path) -> bool:
+    try:
+        return "fleet" in tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError):
+        return False  # load_scenario names what is wrong with it
 
 
 def suite() -> list[str]:
     """The evaluation suite: every scenario in scenarios/ that states its pass criteria."""
     return [name for name in available() if load_scenario(name).criteria is not None]
+
+
+def fleet_suite() -> list[str]:
+    """The fleet evaluation suite (benchmarks/fleet_closed_loop.py): every fleet scenario with criteria."""
+    return [name for name in fleet_available() if load_scenario(name).criteria is not None]
 
 
 def resolve_path(name_or_path: str | Path) -> Path:
@@ -303,7 +381,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if noise.profile in NOISE_PRESETS:
         noise = msgspec.structs.replace(noise, **NOISE_PRESETS[noise.profile])
     sc = msgspec.structs.replace(sc, noise=noise, source=str(path.resolve()))
-    sc.vehicle_profile()  # fail at load if the profile is missing or invalid
+    for view in [sc.for_vehicle(v) for v in sc.vehicle_ids()] or [sc]:
+        view.vehicle_profile()  # fail at load if a profile is missing or invalid
     return sc
 
 

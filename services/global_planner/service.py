@@ -85,14 +85,14 @@ class GlobalPlannerService:
 def build(bus: Bus, args: argparse.Namespace, params: PlannerParams) -> GlobalPlannerService:
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
     if args.vehicle_profile:
-        profile = load_vehicle(args.vehicle_profile)
-    elif scenario is not None:
-        profile = scenario.vehicle_profile()
+        profiles = dict.fromkeys(args.vehicle, load_vehicle(args.vehicle_profile))
+    elif scenario is not None:  # a fleet scenario: each vehicle's own profile
+        profiles = {vid: scenario.for_vehicle(vid).vehicle_profile() for vid in args.vehicle}
     else:
         raise ConfigError("give --scenario or --vehicle-profile (the vehicle's minimum turning radius and speeds)")
     world = planner_world(scenario, params.map, params.graph)  # one world for the fleet: rasters built once
     grid_search.warm_up()
-    planners = {vid: VehiclePlanner(bus, vid, profile, params, world) for vid in args.vehicle}
+    planners = {vid: VehiclePlanner(bus, vid, profiles[vid], params, world) for vid in args.vehicle}
     return GlobalPlannerService(bus, planners, params.republish_hz)
 
 

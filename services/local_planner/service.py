@@ -176,15 +176,15 @@ def build(bus: Bus, args, params: LocalPlannerParams) -> LocalPlannerService:
     sys.setswitchinterval(0.0005)
     if args.vehicle_profile:
         profile = load_vehicle(args.vehicle_profile)
-        context = args.context or "open_area_following"
+        setups = dict.fromkeys(args.vehicle, (profile, args.context or "open_area_following"))
     elif args.scenario:
         sc = load_scenario(args.scenario)
-        profile = sc.vehicle_profile()
-        context = args.context or sc.mission.context
+        views = {v: sc.for_vehicle(v) for v in args.vehicle}  # a fleet scenario: each vehicle's own
+        setups = {v: (view.vehicle_profile(), args.context or view.mission.context) for v, view in views.items()}
     else:
         raise ConfigError("local_planner needs --scenario or --vehicle-profile")
     try:
-        planners = {v: Planners(profile, context, dict(params.optimizer)) for v in args.vehicle}
+        planners = {v: Planners(profile, context, dict(params.optimizer)) for v, (profile, context) in setups.items()}
     except ConfigError as exc:  # an [optimizer] override the tuning does not take: name where it came from
         raise ConfigError(f"{args.params or 'defaults'} [optimizer]: {exc}") from None
     channels = [VehicleChannel(bus, PlannerNode(v, planners[v], params.staleness), logs.get("local_planner", v))

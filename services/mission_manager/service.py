@@ -5,7 +5,9 @@ subscribes `local_planner/status`, `threat/ebrake`, `localization/state` and
 the liveliness of `fleet/{v}/alive/*`, and publishes
 `mission_manager/planner_command` and `mission_manager/state` on change and
 at 2 Hz. Plan requests run on a per-vehicle worker thread: a blocking query
-inside a Zenoh callback can deadlock the session.
+inside a Zenoh callback can deadlock the session. With a fleet scenario the
+process also gives right of way (right_of_way.py): every tick, before the
+FSMs' Tick, one reservation table decides for all its vehicles.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from common import keys, logs
 from common.bus import Bus
 from common.config import ConfigError
 from common.periodic import PeriodicLoop
-from common.scenario import load_scenario
+from common.scenario import Scenario, load_scenario
 from common.schemas import (
     EmergencyBrake,
     MissionReply,
@@ -44,7 +46,9 @@ from services.mission_manager.core import (
     Restored,
     Tick,
 )
+from services.mission_manager.core.reservations import Footprint
 from services.mission_manager.node import MissionNode, plan_request, plan_result, scenario_mission
+from services.mission_manager.right_of_way import FleetRightOfWay
 
 NAME = "mission_manager"
 TICK_HZ = 10.0  # timeout resolution
@@ -131,6 +135,7 @@ class VehicleMission:
         self._pubs = {PlannerCommand: bus.publisher(keys.PLANNER_COMMAND.for_vehicle(vehicle)),
                       MissionState: bus.publisher(keys.MISSION_STATE.for_vehicle(vehicle))}
         self.snapshots = SnapshotFile(state_dir / f"mission-{vehicle}.json", vehicle, self.log) if state_dir else None
+        self.on_plan = None  # a fleet's right of way: shown every plan result before the FSM
 
     @property
     def fsm(self):
@@ -209,7 +214,10 @@ class VehicleMission:
     # -- plan requests, off the Zenoh callback threads -------------------------
     def _plan_worker(self) -> None:
         while (job := self._plans.get()) is not None:
-            self.handle(self._fetch_plan(job))
+            result = self._fetch_plan(job)
+            if self.on_plan is not None:
+                self.on_plan(self.vehicle, result)
+            self.handle(result)
 
     def _fetch_plan(self, job: RequestPlan) -> PlanResult:
         # One budget of plan_timeout_s: a mission started right after launch may wait for the first state.
@@ -231,8 +239,13 @@ class VehicleMission:
 class MissionManager:
     """All vehicles' missions and the fixed-rate tick / heartbeat loop."""
 
-    def __init__(self, missions: list[VehicleMission]) -> None:
+    def __init__(self, missions: list[VehicleMission], right_of_way: FleetRightOfWay | None = None) -> None:
         self.missions = missions
+        self.right_of_way = right_of_way
+        self._row_lock = threading.Lock()  # plan workers add paths while the tick loop decides
+        if right_of_way is not None:
+            for m in missions:
+                m.on_plan = self._on_plan
         self._loop = PeriodicLoop(f"{NAME}-tick", 1.0 / TICK_HZ, self._tick, logs.get(NAME))
 
     def start(self) -> None:
@@ -245,7 +258,17 @@ class MissionManager:
         for m in self.missions:
             m.stop()
 
+    def _on_plan(self, vehicle: str, result: PlanResult) -> None:
+        with self._row_lock:
+            self.right_of_way.on_plan(vehicle, result)
+
     def _tick(self, i: int) -> None:
+        if self.right_of_way is not None:
+            with self._row_lock:
+                events = self.right_of_way.tick({m.vehicle: m.fsm for m in self.missions},
+                                                {m.vehicle: m.latest_state for m in self.missions})
+            for m in self.missions:
+                m.handle(events[m.vehicle])
         for m in self.missions:
             m.tick()
             if i % HEARTBEAT_EVERY_TICKS == 0:
@@ -253,14 +276,28 @@ class MissionManager:
 
 
 def build(bus: Bus, args: argparse.Namespace, params: MissionParams) -> MissionManager:
-    autostart = None
-    if args.autostart:
-        if args.scenario is None:
-            raise ConfigError("--autostart needs --scenario")
-        autostart = scenario_mission(load_scenario(args.scenario))
+    scenario = load_scenario(args.scenario) if args.scenario is not None else None
+    if args.autostart and scenario is None:
+        raise ConfigError("--autostart needs --scenario")
     if args.state_dir is not None:
         try:
             args.state_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise ConfigError(f"--state-dir {args.state_dir}: {exc}") from None
-    return MissionManager([VehicleMission(bus, v, params, autostart, args.state_dir) for v in args.vehicle])
+    missions = [VehicleMission(bus, v, params, _autostart(scenario, v) if args.autostart else None, args.state_dir)
+                for v in args.vehicle]
+    return MissionManager(missions, fleet_right_of_way(scenario, args.vehicle) if scenario is not None else None)
+
+
+def _autostart(scenario: Scenario, vehicle: str) -> MissionRequest:
+    """The vehicle's own mission of a fleet scenario (mission id `{scenario}-{vehicle}`), else the scenario's."""
+    if not scenario.fleet:
+        return scenario_mission(scenario)
+    return scenario_mission(scenario.for_vehicle(vehicle), f"{scenario.name}-{vehicle}")
+
+
+def fleet_right_of_way(scenario: Scenario, vehicles: list[str]) -> FleetRightOfWay | None:
+    """A fleet scenario's reservation table for the vehicles served here (None: not a fleet scenario)."""
+    if not scenario.fleet:
+        return None
+    return FleetRightOfWay({v: Footprint.of(scenario.for_vehicle(v).vehicle_profile()) for v in vehicles})

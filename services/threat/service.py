@@ -114,9 +114,9 @@ def build(bus: Bus, args: argparse.Namespace, params: ThreatParams) -> ThreatSer
     """The world, the tile and the vehicle: the params' [tile] and map, else (simulation) the scenario's."""
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
     if args.vehicle_profile:
-        vehicle = load_vehicle(args.vehicle_profile)
-    elif scenario is not None:
-        vehicle = scenario.vehicle_profile()
+        profiles = dict.fromkeys(args.vehicle, load_vehicle(args.vehicle_profile))
+    elif scenario is not None:  # a fleet scenario: each vehicle's own profile
+        profiles = {vid: scenario.for_vehicle(vid).vehicle_profile() for vid in args.vehicle}
     else:
         raise ConfigError("give --vehicle-profile (the corridor is the vehicle's width) or --scenario")
     spec = params.tile or (TileSpec.from_scenario(scenario) if scenario is not None else None)
@@ -131,7 +131,7 @@ def build(bus: Bus, args: argparse.Namespace, params: ThreatParams) -> ThreatSer
         raise ConfigError("no static map: give map = 'FILE.toml' (a [world] table) in --params or --scenario")
     # The static raster is immutable: rasterize once, share it between the fleet's cores.
     static = rasterize(world, spec.resolution_m, grid)
-    vehicles = {vid: VehicleThreat(bus, vid, registry.build(args.threat, static, vehicle, spec, params))
+    vehicles = {vid: VehicleThreat(bus, vid, registry.build(args.threat, static, profiles[vid], spec, params))
                 for vid in args.vehicle}
     return ThreatService(bus, vehicles, params.rate_hz)
 

@@ -8,7 +8,7 @@ construction. Usage (an evaluator, the service shell)::
     sim.apply_trajectory(trajectory, now_s)   # whenever a Trajectory arrives
     sim.step(0.02, now_s)                     # 50 Hz
     sim.localization()  -> Pose               # noisy, as published on localization/state
-    sim.perception()    -> list[Obstacle]     # actors in range (and in sight), noisy
+    sim.perception()    -> list[Obstacle]     # actors (and the fleet's other vehicles) in range, in sight, noisy
     sim.ground_truth()  -> Truth              # exact, for evaluation
 
 Controller (docs/paper-readings.md, "Inputs and outputs (I)"): point 0 of the latest trajectory is
@@ -16,6 +16,10 @@ the immediate command; until the next trajectory the set-points follow its
 time axis, steering read `steer_preview_s` ahead to cancel the actuator lag. Watchdog: when no trajectory
 arrived for `watchdog_timeout_s` the speed set-point is 0 (the plant brakes
 at hard_decel_mps2) and the steering angle is held.
+
+In a fleet (services/vehicle_sim/fleet.py) every vehicle's plant advances
+first (`advance`), then each learns where the others truly are
+(`see_fleet`): their footprints enter its collision check and its perception.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from common.schemas import Obstacle
 from common.vehicle import VehicleProfile
 from services.vehicle_sim import collision
 from services.vehicle_sim.actors import YIELD_GAP_M, ActorTrack, build_tracks
+from services.vehicle_sim.fleet import OtherVehicle, vehicle_gap
 from services.vehicle_sim.noise import LocalizationNoise, perception_error
 from services.vehicle_sim.occlusion import LineOfSight
 from services.vehicle_sim.plant import PlantState, step_plant, wrap_angle
@@ -70,6 +75,7 @@ class Truth(msgspec.Struct, frozen=True):
     sim_time_s: float
     watchdog: bool  # the watchdog is braking the vehicle
     collision_count: int  # rising edges of `collision` so far
+    vehicle_clearance_m: float = math.inf  # footprint to the nearest other vehicle of the fleet; 0 when touching
 
 
 class TrajectoryLike(Protocol):
@@ -113,6 +119,8 @@ class VehicleSim:
         self._command_s = -math.inf
         self._watchdog = True
         self._clearance_m, self._collision = 0.0, False
+        self.others: tuple[OtherVehicle, ...] = ()  # the fleet's other vehicles, true, as of the last see_fleet
+        self._vehicle_clearance_m = math.inf
         self._update_truth(self.now_s)
 
     # -- inputs ----------------------------------------------------------
@@ -153,6 +161,16 @@ class VehicleSim:
     # -- time ------------------------------------------------------------
     def step(self, dt: float, now_s: float) -> None:
         """Advance by dt seconds, ending at sim time now_s."""
+        self.advance(dt, now_s)
+        self._update_truth(now_s)
+
+    def see_fleet(self, others: Sequence[OtherVehicle], now_s: float) -> None:
+        """After every vehicle of the fleet advanced to now_s: where the others truly are; checks contact."""
+        self.others = tuple(others)
+        self._update_truth(now_s)
+
+    def advance(self, dt: float, now_s: float) -> None:
+        """The plant, the noise and the actors to now_s, without the truth (`step`, or a fleet's `see_fleet`)."""
         if not dt > 0.0:
             raise ValueError(f"dt={dt} must be > 0")
         self._watchdog = self._command is None or now_s - self._command_s >= self.params.watchdog_timeout_s
@@ -163,7 +181,6 @@ class VehicleSim:
         self.noise.advance(dt)
         self.now_s = now_s
         self._yield_to_a_stopped_vehicle(dt, now_s)
-        self._update_truth(now_s)
 
     def _yield_to_a_stopped_vehicle(self, dt: float, now_s: float) -> None:
         """Hold each released actor whose step would bring it within YIELD_GAP_M of the vehicle at rest,
@@ -188,7 +205,8 @@ class VehicleSim:
                 p = track.pose(now_s)
                 disk = np.array([[p.x, p.y, track.actor.radius_m]])
                 track.maybe_trigger(now_s, max(collision.convex_to_disks_clearance(fp, disk), 0.0))
-        self._clearance_m = self.world.clearance(fp, self._actor_disks(now_s))
+        self._vehicle_clearance_m = min((vehicle_gap(fp, o.footprint) for o in self.others), default=math.inf)
+        self._clearance_m = min(self.world.clearance(fp, self._actor_disks(now_s)), self._vehicle_clearance_m)
         hit = self._clearance_m <= 0.0
         if hit and not self._collision:
             self.collision_count += 1
@@ -232,7 +250,8 @@ class VehicleSim:
 
     def perception(self) -> list[Obstacle]:
         """Actors whose disk comes within the sensor range, and with `perception.occlusion` that the sensor can
-        see past the static world (services/vehicle_sim/occlusion.py), in the world frame, noisy."""
+        see past the static world (services/vehicle_sim/occlusion.py), in the world frame, noisy; then the fleet's
+        other vehicles as the disks covering their footprints (kind "vehicle", id `{vehicle}#{k}`), the same way."""
         bias, spec = self.noise.bias, self.scenario.perception
         sx, sy = self.sensor_position()
         out = []
@@ -254,6 +273,15 @@ class VehicleSim:
                     vy=p.vy,
                 )
             )
+        for other in self.others:
+            for k, (x, y, r) in enumerate(other.disks):
+                if math.hypot(x - sx, y - sy) - r > spec.range_m:
+                    continue
+                if self._sight is not None and not self._sight.visible((sx, sy), x, y, r):
+                    continue
+                ex, ey = perception_error(self.scenario.noise, self._perception_rng)
+                out.append(Obstacle(id=f"{other.id}#{k}", kind="vehicle", x=float(x) + float(bias[0]) + ex,
+                                    y=float(y) + float(bias[1]) + ey, radius_m=float(r), vx=other.vx, vy=other.vy))
         return out
 
     def actor_poses(self) -> dict[str, tuple[float, float, float]]:
@@ -274,4 +302,5 @@ class VehicleSim:
             sim_time_s=self.now_s,
             watchdog=self._watchdog,
             collision_count=self.collision_count,
+            vehicle_clearance_m=self._vehicle_clearance_m,
         )

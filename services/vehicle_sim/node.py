@@ -52,8 +52,13 @@ class SimNode:
 
     def step(self, tick: int, dt_s: float) -> SimStep:
         """Advance to tick * dt_s (sim time) and say what the vehicle's sensors and the truth show."""
+        self.sim.step(dt_s, tick * dt_s)
+        return self.outputs(tick)
+
+    def outputs(self, tick: int) -> SimStep:
+        """What the sensors and the truth show after the step to `tick` (a fleet steps its plants together:
+        services/vehicle_sim/fleet.py)."""
         sim = self.sim
-        sim.step(dt_s, tick * dt_s)
         state = self.localization()
         t = sim.ground_truth()
         truth = GroundTruth(header=self.stamp_truth.header(), x=t.x, y=t.y, psi=t.psi, v=t.v, delta=t.delta,

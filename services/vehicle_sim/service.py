@@ -4,12 +4,15 @@ Subscribes `local_planner/trajectory` and `threat/ebrake` (the drive-by-wire
 e-brake input, node.py); publishes `localization/state` and
 `vehicle_sim/ground_truth` every step and `perception/obstacles` at the
 scenario's perception rate. Sim time is seconds since start() on
-time.monotonic().
+time.monotonic(). With a fleet scenario each vehicle runs its own view (start,
+profile, actors) and the vehicles see each other (fleet.py): the plants step
+together, then each one's truth and perception take the others' footprints.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import threading
 import time
 from typing import Annotated
@@ -24,6 +27,7 @@ from common.runner import common_args
 from common.scenario import load_scenario
 from common.schemas import EmergencyBrake, Trajectory
 from services.vehicle_sim.core import SimParams, VehicleSim
+from services.vehicle_sim.fleet import step_nodes
 from services.vehicle_sim.node import SimNode
 
 NAME = "vehicle_sim"
@@ -45,8 +49,9 @@ class _Vehicle:
 
 
 class VehicleSimService:
-    def __init__(self, bus: Bus, sims: dict[str, VehicleSim], rate_hz: float) -> None:
+    def __init__(self, bus: Bus, sims: dict[str, VehicleSim], rate_hz: float, fleet: bool = False) -> None:
         self.bus = bus
+        self.fleet = fleet  # the vehicles share one world and see each other
         self.period_s = 1.0 / rate_hz
         self.vehicles = [_Vehicle(bus, SimNode(v, sim, rate_hz)) for v, sim in sims.items()]
         self._stop = threading.Event()
@@ -91,12 +96,20 @@ class VehicleSimService:
             delay = deadline - time.monotonic()
             if delay > 0.0 and self._stop.wait(delay):
                 break
+            if self.fleet:
+                with contextlib.ExitStack() as held:  # one vehicle's lock at a time elsewhere: no deadlock
+                    for veh in self.vehicles:
+                        held.enter_context(veh.lock)
+                    outs = step_nodes([veh.node for veh in self.vehicles], tick, self.period_s)
+                for veh, out in zip(self.vehicles, outs):
+                    self._publish(veh, out)
+                continue
             for veh in self.vehicles:
-                self._step(veh, tick)
+                with veh.lock:
+                    out = veh.node.step(tick, self.period_s)
+                self._publish(veh, out)
 
-    def _step(self, veh: _Vehicle, tick: int) -> None:
-        with veh.lock:
-            out = veh.node.step(tick, self.period_s)
+    def _publish(self, veh: _Vehicle, out) -> None:
         veh.state_pub.put(out.state)
         veh.truth_pub.put(out.truth)
         if out.obstacles is not None:
@@ -134,10 +147,11 @@ def build(bus: Bus, args: argparse.Namespace, params: VehicleSimParams) -> Vehic
     if args.scenario is None:
         raise ConfigError("--scenario is required (a name in scenarios/ or a path to a .toml)")
     scenario = load_scenario(args.scenario)
-    profile = scenario.vehicle_profile()
-    sims = {v: VehicleSim(scenario, profile, seed=args.seed + i, params=params.controller)
-            for i, v in enumerate(args.vehicle)}
+    views = {v: scenario.for_vehicle(v) for v in args.vehicle}  # a fleet scenario: each vehicle's own
+    sims = {v: VehicleSim(view, view.vehicle_profile(), seed=args.seed + i, params=params.controller)
+            for i, (v, view) in enumerate(views.items())}
     logs.get(NAME).info(
-        "scenario_loaded", scenario=scenario.name, vehicle_profile=profile.name, seed=args.seed, rate_hz=params.rate_hz
+        "scenario_loaded", scenario=scenario.name, vehicle_profiles=sorted({s.profile.name for s in sims.values()}),
+        fleet=bool(scenario.fleet), seed=args.seed, rate_hz=params.rate_hz,
     )
-    return VehicleSimService(bus, sims, params.rate_hz)
+    return VehicleSimService(bus, sims, params.rate_hz, fleet=bool(scenario.fleet))

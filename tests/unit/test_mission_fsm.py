@@ -39,6 +39,7 @@ from services.mission_manager.core import (
     PeerChange,
     PlanResult,
     RequestPlan,
+    RightOfWay,
     StateChanged,
     Tick,
     planner_command,
@@ -711,6 +712,57 @@ def test_abort_returns_to_idle_with_the_planner_inactive(setup):
 def test_abort_in_idle_is_harmless():
     fsm, actions = step(MissionFsm(), MissionRequest(action="abort"), 0.0)
     assert fsm == MissionFsm() and actions == [MissionReply(ok=True, state=IDLE, reason="nothing to abort")]
+
+
+# --- right of way (a fleet's reservation table) ------------------------------------
+
+YIELD = "ACTIVE/EXECUTING/YIELDING"
+
+
+@takes("yield", "proceed")
+def test_a_refused_right_of_way_yields_with_the_planner_held_and_a_grant_drives_on():
+    fsm, actions = step(executing(), RightOfWay(granted=False, reason="amr1 holds the way ahead"), 1.0)
+    assert state_path(fsm) == YIELD and took(actions) == ["yield"]
+    assert fsm.reason == "yielding: amr1 holds the way ahead"
+    assert of(CommandPlanner, actions) == [CommandPlanner(False, "open_area_following", "m1-r1", "m1")]
+    same, actions = step(fsm, RightOfWay(granted=False, reason="amr1 holds the way ahead"), 1.1)
+    assert same == fsm and actions == []  # refused again: nothing new
+    fsm, actions = step(fsm, RightOfWay(granted=True), 2.0)
+    assert state_path(fsm) == FWD and took(actions) == ["proceed"] and fsm.reason == "right of way granted"
+    assert of(CommandPlanner, actions) == [CommandPlanner(True, "open_area_following", "m1-r1", "m1")]
+
+
+def test_right_of_way_matters_only_while_a_route_is_driven():
+    planning, _ = step(MissionFsm(), start_request(), 0.0)
+    assert step(planning, RightOfWay(granted=False, reason="x"), 0.1) == (planning, [])
+    fsm = executing()
+    assert step(fsm, RightOfWay(granted=True), 0.1) == (fsm, [])
+    stopped, _ = step(fsm, ebrake(True), 0.2)
+    assert step(stopped, RightOfWay(granted=False, reason="x"), 0.3) == (stopped, [])
+
+
+def test_a_yielding_vehicle_ignores_planner_statuses_and_never_stalls():
+    fsm, _, trace = play([(1.0, RightOfWay(granted=False, reason="amr1 holds the way ahead")),
+                          (1.1, status("no_feasible_trajectory")), (1.2, status(direction=-1)), (30.0, Tick())],
+                         executing())
+    assert trace == [YIELD] * 4 and fsm.hold == ""
+
+
+def test_the_brake_stops_a_yielding_vehicle_and_its_release_asks_for_the_way_again():
+    _, actions, trace = play([(1.0, RightOfWay(granted=False, reason="amr1 holds the way ahead")),
+                              (2.0, ebrake(True)), (3.0, ebrake(False)),
+                              (3.1, RightOfWay(granted=False, reason="amr1 holds the way ahead"))], executing())
+    assert trace == [YIELD, EMERGENCY_STOP, FWD, YIELD]
+    assert took(actions) == ["yield", "emergency", "released", "yield"]
+
+
+@takes("yield_timeout")
+def test_yielding_longer_than_the_timeout_fails():
+    params = MissionParams(yield_timeout_s=20.0)
+    fsm, actions, trace = play([(1.0, RightOfWay(granted=False, reason="amr1 holds the way ahead")),
+                                (21.0, Tick()), (21.1, Tick())], executing(params=params), params)
+    assert trace == [YIELD, YIELD, FAILED] and took(actions) == ["yield", "yield_timeout"]
+    assert fsm.reason == "yielded for > 20 s: yielding: amr1 holds the way ahead"
 
 
 # --- the table ----------------------------------------------------------------

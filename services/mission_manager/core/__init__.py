@@ -22,6 +22,7 @@ from services.mission_manager.core.messages import (
     PlanResult,
     RequestPlan,
     Restored,
+    RightOfWay,
     StateChanged,
     Tick,
 )
@@ -41,6 +42,7 @@ from services.mission_manager.core.transitions import (
     REVERSING,
     STANDING,
     TABLE,
+    YIELDING,
     Transition,
 )
 
@@ -70,11 +72,13 @@ __all__ = [
     "PlanResult",
     "RequestPlan",
     "Restored",
+    "RightOfWay",
     "Route",
     "StateChanged",
     "Task",
     "Tick",
     "Transition",
+    "YIELDING",
     "current_task",
     "planner_command",
     "state_path",

@@ -14,6 +14,9 @@ timeouts are evaluated on `Tick` events only. The planner command is derived
 from the state (never set on the side), so the same events at the same times
 give the same states and actions.
 
+In a fleet, a `RightOfWay` event each tick (core/reservations.py) moves a
+route being driven into EXECUTING/YIELDING (the planner told to hold) and back.
+
 Choices the brief left open (services/mission_manager/README.md, "Decisions"):
 - A peer counts as lost only after it was seen alive (a deployment without,
   say, a threat process still runs). A lost execution peer while the vehicle
@@ -55,6 +58,7 @@ from services.mission_manager.core.messages import (
     PlanResult,
     RequestPlan,
     Restored,
+    RightOfWay,
     StateChanged,
     Tick,
 )
@@ -74,6 +78,7 @@ from services.mission_manager.core.transitions import (
     REVERSING,
     STANDING,
     TABLE,
+    YIELDING,
     split,
 )
 
@@ -154,8 +159,9 @@ def planner_command(fsm: MissionFsm) -> CommandPlanner:
     """The command the local planner should hold now: active while a route is run (or e-stopped on)."""
     task = current_task(fsm)
     running = (fsm.state == ACTIVE and fsm.phase in (EXECUTING, RECOVERING)) or fsm.state == EMERGENCY_STOP
+    yielding = fsm.state == ACTIVE and fsm.phase == EXECUTING and fsm.direction == YIELDING
     return CommandPlanner(
-        active=running and fsm.route is not None and task is not None and task.drives,
+        active=running and not yielding and fsm.route is not None and task is not None and task.drives,
         context=task.context if task else DEFAULT_CONTEXT,
         route_id=fsm.route.route_id if fsm.route else "",
         mission_id=fsm.mission.mission_id if fsm.mission else "",
@@ -181,6 +187,8 @@ def step(
             new = _on_ebrake(fsm, event, now_s, params)
         case PeerChange():
             new = _on_peer(fsm, event, now_s, params)
+        case RightOfWay():
+            new = _on_right_of_way(fsm, event, now_s)
         case Tick():
             new = _on_tick(fsm, now_s, params)
         case Restored():
@@ -386,6 +394,8 @@ def _on_status(fsm: MissionFsm, status: PlannerStatus, now_s: float, params: Mis
     ours = status.route_id == fsm.route.route_id
     if ours and ((status.completion is not None and status.completion.completed) or status.reason == "completed"):
         return _task_done(new, now_s, f"route {fsm.route.route_id} completed")
+    if fsm.direction == YIELDING:
+        return new  # told to hold: a status from before the yield says nothing of the way ahead
     if ours:
         want = REVERSING if status.direction < 0 else FORWARD
         if want != fsm.direction:
@@ -464,6 +474,10 @@ def _on_tick(fsm: MissionFsm, now_s: float, params: MissionParams) -> MissionFsm
             task = current_task(fsm)
             return _task_done(fsm, now_s, f"waited {task.duration_s:g} s" if task else "waited")
         return fsm
+    if fsm.direction == YIELDING:
+        if now_s - fsm.hold_since_s > params.yield_timeout_s:
+            return _go(fsm, "yield_timeout", now_s, f"yielded for > {params.yield_timeout_s:g} s: {fsm.reason}")
+        return fsm
     if fsm.phase != EXECUTING or not fsm.hold:
         return fsm
     held_s = now_s - fsm.hold_since_s
@@ -476,6 +490,18 @@ def _on_tick(fsm: MissionFsm, now_s: float, params: MissionParams) -> MissionFsm
         return _replan(fsm, now_s, params)
     if held_s > params.stall_timeout_s:
         return _go(fsm, "stalled", now_s, f"{fsm.hold} for > {params.stall_timeout_s:g} s")
+    return fsm
+
+
+def _on_right_of_way(fsm: MissionFsm, row: RightOfWay, now_s: float) -> MissionFsm:
+    """Yield while another vehicle holds the way ahead; drive on once it is ours (only while a route is driven)."""
+    here = state_path(fsm)
+    if not row.granted and TABLE["yield"].applies(here):
+        return _go(fsm, "yield", now_s, f"yielding: {row.reason}", hold="")
+    if row.granted and TABLE["proceed"].applies(here):
+        return _go(fsm, "proceed", now_s, "right of way granted")
+    if not row.granted and here.endswith(YIELDING) and row.reason != fsm.reason.removeprefix("yielding: "):
+        return msgspec.structs.replace(fsm, reason=f"yielding: {row.reason}")
     return fsm
 
 

@@ -33,6 +33,13 @@ class PeerChange(msgspec.Struct, frozen=True):
     alive: bool
 
 
+class RightOfWay(msgspec.Struct, frozen=True):
+    """The fleet's reservation table (core/reservations.py) on this vehicle's way ahead, every tick."""
+
+    granted: bool
+    reason: str = ""  # why not: who holds the way, or whose route is not known yet
+
+
 class Tick(msgspec.Struct, frozen=True):
     """Time passes: timeouts are evaluated on ticks only."""
 
@@ -45,7 +52,7 @@ class Restored(msgspec.Struct, frozen=True):
     saved_at_s: float
 
 
-Event = MissionRequest | PlanResult | PlannerStatus | EmergencyBrake | PeerChange | Tick | Restored
+Event = MissionRequest | PlanResult | PlannerStatus | EmergencyBrake | PeerChange | RightOfWay | Tick | Restored
 
 # --- actions ----------------------------------------------------------------
 

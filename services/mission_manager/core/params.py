@@ -36,6 +36,8 @@ class MissionParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # search (hybrid_astar) wherever the global planner has a world, so a replan can route round a blockage.
     # A cover task always replans with its own strategy (coverage).
     replan_strategy: str = "auto"
+    # Waiting for the right of way (YIELDING) longer than this fails the mission (core/reservations.py, limits).
+    yield_timeout_s: Annotated[float, Meta(gt=0.0, le=3600.0)] = 120.0
     # Mission contexts the local planner knows; a task with another name is rejected.
     contexts: tuple[str, ...] = CONTEXTS
 

@@ -2,8 +2,9 @@
 
 States are paths: the top level (IDLE, ACTIVE, PAUSED, EMERGENCY_STOP,
 COMPLETED, FAILED), inside ACTIVE the task's phase (PLANNING, EXECUTING,
-RECOVERING) and inside EXECUTING the direction (FORWARD, REVERSING, or
-STANDING for a wait task). A row's source matches a state and every state
+RECOVERING) and inside EXECUTING the direction (FORWARD, REVERSING,
+STANDING for a wait task, or YIELDING: the planner told to hold while the
+fleet's reservation table gives another vehicle the way). A row's source matches a state and every state
 below it (`ACTIVE` matches `ACTIVE/EXECUTING/FORWARD`). A target that stops
 at EXECUTING takes its direction from the route (the path's first point, then
 the planner's status) or STANDING for a wait task.
@@ -31,7 +32,8 @@ PHASES = (PLANNING, EXECUTING, RECOVERING)
 FORWARD = "FORWARD"
 REVERSING = "REVERSING"
 STANDING = "STANDING"
-DIRECTIONS = (FORWARD, REVERSING, STANDING)
+YIELDING = "YIELDING"
+DIRECTIONS = (FORWARD, REVERSING, STANDING, YIELDING)
 
 _RUNNING = ("ACTIVE/EXECUTING", "ACTIVE/RECOVERING")  # the planner drives (or holds) the vehicle on a route
 _ENDED = (IDLE, COMPLETED, FAILED)
@@ -65,6 +67,12 @@ ROWS = (
                "the planner switched to a reverse segment (after its stop at the cusp)"),
     Transition("forward", ("ACTIVE/EXECUTING/REVERSING",), "PlannerStatus", "ACTIVE/EXECUTING/FORWARD",
                "the planner switched to a forward segment"),
+    Transition("yield", ("ACTIVE/EXECUTING/FORWARD", "ACTIVE/EXECUTING/REVERSING"), "RightOfWay refused",
+               "ACTIVE/EXECUTING/YIELDING",
+               "another vehicle holds the way ahead (or is still planning): the planner is told to hold"),
+    Transition("proceed", ("ACTIVE/EXECUTING/YIELDING",), "RightOfWay granted", "ACTIVE/EXECUTING",
+               "the way ahead is reserved for this vehicle: the planner drives on"),
+    Transition("yield_timeout", ("ACTIVE/EXECUTING/YIELDING",), "Tick", FAILED, "YIELDING > yield_timeout_s"),
     Transition("task_done", ("ACTIVE/EXECUTING",), "PlannerStatus completed / Tick", "ACTIVE/PLANNING",
                "the task is done (route completed, or the wait is over) and the next task drives"),
     Transition("task_done_waiting", ("ACTIVE/EXECUTING",), "PlannerStatus completed / Tick",
