@@ -23,8 +23,9 @@ edge's, docs/deploy.md), each FILE one side with its rotated continuations
 message once (the same (key, header.seq, payload) recorded on both sides is
 kept once); `--compare` prints per key the messages on each side, those only
 one side has, each side's largest gap and sequence drops, then the keys only
-one side has (the vehicle-local ones). Exit status of both: 0 done, 2 a file
-unreadable or the output present.
+one side has (the vehicle-local ones) and, on the keys both record, each run
+of messages one side lacks (a cut link: its source stamps and count). Exit
+status of both: 0 done, 2 a file unreadable or the output present.
 """
 
 from __future__ import annotations
@@ -213,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if consistent and not defects else 1
 
 
+GAP_SHOWN_NS = 500_000_000  # --compare lists the runs one side lacks that span at least this (the rest summed)
+
+
 def render_comparison(c: Comparison) -> str:
     """The --compare report: per key each side's count, only-here count, largest gap and drops."""
     names = [chr(ord("A") + i) for i in range(len(c.files))]
@@ -229,6 +233,14 @@ def render_comparison(c: Comparison) -> str:
         lines.append(f"keys only in {n}: {len(keys)}" + (f" ({', '.join(keys)})" if keys else ""))
     for i, n in enumerate(names):
         lines.append(f"messages only in {n}: {sum(k.only[i] for k in c.keys)}")
+    t0 = min((k.first_ns for k in c.missing), default=0)
+    shown = [m for m in c.missing if m.last_ns - m.first_ns >= GAP_SHOWN_NS]
+    for m in sorted(shown, key=lambda m: (m.side, m.first_ns)):
+        lines.append(f"missing in {names[m.side]}: {m.key} {m.messages} messages stamped "
+                     f"+{(m.first_ns - t0) / 1e9:.3f} .. +{(m.last_ns - t0) / 1e9:.3f} s")
+    rest = [m for m in c.missing if m not in shown]
+    if rest:
+        lines.append(f"and {len(rest)} shorter runs ({sum(m.messages for m in rest)} messages) missing on one side")
     return "\n".join(lines)
 
 
@@ -242,7 +254,7 @@ def _sides(args, parser: argparse.ArgumentParser) -> int:
         return 2
     try:
         if args.compare:
-            c = compare(sides)
+            c = compare(*sides)
             print(json.dumps(msgspec.to_builtins(c)) if args.json else render_comparison(c))
             return 0
         command = "steerstack inspect " + " ".join(str(f) for f in args.files) + f" --merge {args.merge}"

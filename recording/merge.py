@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import heapq
 import shlex
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -105,38 +106,67 @@ def merge(sides: list[list[Path]], out: Path, command_line: str = "") -> MergeRe
 class KeyComparison(msgspec.Struct):
     key: str
     counts: list[int]  # messages per side
-    only: list[int]  # per side: messages no other side has
+    only: list[int]  # per side: messages the other side does not have
     max_gap_s: list[float | None]  # per side: largest interval between its messages (None: absent)
     seq_dropped: list[int | None]  # per side: publisher sequence numbers missing (None: no headers / absent)
+
+
+class Missing(msgspec.Struct):
+    """Consecutive messages of a key, both sides record, that one side lacks (a cut link, a late start)."""
+
+    key: str
+    side: int  # the side that lacks them
+    first_ns: int  # source stamps (publish times) of the first and the last of them
+    last_ns: int
+    messages: int
 
 
 class Comparison(msgspec.Struct):
     files: list[str]
     keys: list[KeyComparison]
-    only_keys: list[list[str]]  # per side: keys no other side has
+    only_keys: list[list[str]]  # per side: keys the other side does not have
+    missing: list[Missing]  # on the keys both have, in the order of the side that has them
 
 
-def compare(sides: list[list[Path]]) -> Comparison:
-    """Per raw key: each side's count, what only it has, its largest gap and its sequence drops."""
-    counts: list[dict[Identity, int]] = []
-    for files in sides:
-        c: dict[Identity, int] = {}
-        for m in raw_messages(files):
-            ident = identity(m.key, m.payload)
-            c[ident] = c.get(ident, 0) + 1
-        counts.append(c)
-    only: list[dict[str, int]] = [{} for _ in sides]
-    for s, c in enumerate(counts):
-        for ident, n in c.items():
-            most_elsewhere = max((o.get(ident, 0) for t, o in enumerate(counts) if t != s), default=0)
-            if n > most_elsewhere:
-                only[s][ident[0]] = only[s].get(ident[0], 0) + n - most_elsewhere
+def compare(a: list[Path], b: list[Path]) -> Comparison:
+    """Per raw key: each side's count, what only it has, its largest gap and its sequence drops; then the
+    runs of messages one side lacks on the keys both record."""
+    read = [[(m.key, m.publish_time_ns, identity(m.key, m.payload)) for m in raw_messages(files)] for files in (a, b)]
+    counts = [Counter(ident for _, _, ident in side) for side in read]
+    only: list[Counter] = [Counter(), Counter()]
+    for s in (0, 1):
+        for ident, n in counts[s].items():
+            if n > counts[1 - s][ident]:
+                only[s][ident[0]] += n - counts[1 - s][ident]
     topics: list[dict[str, TopicSummary]] = [
-        {t.key: t for t in summary(files).topics if not t.schema_name.startswith("foxglove.")} for files in sides]
-    all_keys = sorted(set().union(*topics))
+        {t.key: t for t in summary(files).topics if not t.schema_name.startswith("foxglove.")} for files in (a, b)]
+    all_keys = sorted(set(topics[0]) | set(topics[1]))
     rows = [KeyComparison(
-        key=k, counts=[t[k].count if k in t else 0 for t in topics], only=[o.get(k, 0) for o in only],
+        key=k, counts=[t[k].count if k in t else 0 for t in topics], only=[o[k] for o in only],
         max_gap_s=[t[k].max_gap_s if k in t else None for t in topics],
         seq_dropped=[t[k].dropped if k in t else None for t in topics]) for k in all_keys]
-    only_keys = [[k for k in all_keys if k in t and all(k not in o for o in topics if o is not t)] for t in topics]
-    return Comparison(files=[str(f[0]) for f in sides], keys=rows, only_keys=only_keys)
+    shared = set(topics[0]) & set(topics[1])
+    missing = [run for s in (0, 1) for run in _missing_runs(read[1 - s], counts[s], shared, s)]
+    only_keys = [sorted(set(t) - shared) for t in topics]
+    return Comparison(files=[str(a[0]), str(b[0])], keys=rows, only_keys=only_keys, missing=missing)
+
+
+def _missing_runs(has: list[tuple[str, int, Identity]], lacking: Counter, keys: set[str], side: int) -> list[Missing]:
+    """Walk the messages one side has, in its order; per key, a run of those the other side lacks ends at the
+    next one it has."""
+    left = Counter(lacking)
+    runs: dict[str, Missing] = {}
+    out = []
+    for key, stamp, ident in has:
+        if key not in keys:
+            continue
+        if left[ident] > 0:
+            left[ident] -= 1
+            if key in runs:
+                out.append(runs.pop(key))
+        elif key in runs:
+            run = runs[key]
+            run.last_ns, run.messages = stamp, run.messages + 1
+        else:
+            runs[key] = Missing(key=key, side=side, first_ns=stamp, last_ns=stamp, messages=1)
+    return out + list(runs.values())

@@ -10,7 +10,7 @@ import pytest
 from common import keys, schemas
 from common.schemas import Header, MissionState, SdfTile, VehicleState
 from recording.inspect import main
-from recording.merge import compare, merge
+from recording.merge import Missing, compare, merge
 from recording.readback import read_messages, summary
 from services.recorder.core import Recorder, RecordingInfo
 from tests.service_process import free_port, listening_bus, start_service, wait_alive
@@ -85,13 +85,16 @@ def test_a_restarted_publisher_is_not_a_duplicate(tmp_path):
 
 def test_compare_counts_what_each_side_has(sides):
     vehicle, edge = sides
-    c = compare([[vehicle], [edge]])
+    c = compare([vehicle], [edge])
     rows = {k.key: k for k in c.keys}
     assert (rows[STATE].counts, rows[STATE].only, rows[STATE].seq_dropped) == ([10, 8], [2, 0], [0, 2])
     assert rows[STATE].max_gap_s == [pytest.approx(0.1), pytest.approx(0.3)]  # the cut: states 3 -> 6
     assert (rows[SDF].counts, rows[SDF].only, rows[SDF].max_gap_s[1]) == ([5, 0], [5, 0], None)
     assert (rows[ALIVE].counts, rows[ALIVE].only) == ([1, 3], [0, 2])
     assert c.only_keys == [[SDF], [MISSION]]
+    # on the keys both record: the vehicle lacks the token's drop and return, the edge the states of the cut
+    assert c.missing == [Missing(ALIVE, side=0, first_ns=450 * MS, last_ns=650 * MS, messages=2),
+                         Missing(STATE, side=1, first_ns=400 * MS, last_ns=500 * MS, messages=2)]
 
 
 def test_inspect_merge_and_compare_on_the_command_line(sides, tmp_path, capsys):
@@ -109,6 +112,7 @@ def test_inspect_merge_and_compare_on_the_command_line(sides, tmp_path, capsys):
     assert row.split() == [STATE, "10", "8", "2", "0", "0.100", "0.300", "0", "2"]
     assert f"keys only in A: 1 ({SDF})" in text and f"keys only in B: 1 ({MISSION})" in text
     assert "messages only in A: 7" in text and "messages only in B: 5" in text
+    assert "and 2 shorter runs (4 messages) missing on one side" in text  # each under 0.5 s
     assert main([str(vehicle), str(tmp_path / "absent.mcap"), "--compare"]) == 2
     with pytest.raises(SystemExit):
         main([str(vehicle), "--compare"])  # one side is nothing to compare
