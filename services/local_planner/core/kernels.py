@@ -146,8 +146,8 @@ def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _interval_max(row_max, rows, level_of, r, c0, c1):  # pragma: no cover - compiled
-    """max(tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits
+def _interval_max(row_max, f, rows, level_of, r, c0, c1):  # pragma: no cover - compiled
+    """max(frame f of the tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits
     (level_of[n]: the highest level whose blocks are at most n cells), more only when the table has fewer levels
     than the interval needs (a bare tile is one level)."""
     k = level_of[c1 - c0 + 1]
@@ -156,14 +156,14 @@ def _interval_max(row_max, rows, level_of, r, c0, c1):  # pragma: no cover - com
     m = 0.0
     c = c0
     while c1 - c + 1 > 2 * w:  # only with too few levels: whole blocks first
-        v = row_max[base, c]
+        v = row_max[f, base, c]
         if v != v:
             v = 1.0
         if v > m:
             m = v
         c += w
-    a = row_max[base, c]  # the last two blocks, overlapping
-    b = row_max[base, c1 - w + 1]
+    a = row_max[f, base, c]  # the last two blocks, overlapping
+    b = row_max[f, base, c1 - w + 1]
     if a != a:
         a = 1.0
     if b != b:
@@ -205,9 +205,10 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3):  # pragma: no cover - compiled
-    """c_k: the maximum over every cell the convex quadrilateral (pixel coordinates, corners in order) covers;
-    cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
+def _body_cost(row_max, sat, f, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3,
+               v3):  # pragma: no cover - compiled
+    """c_k: the maximum over every cell of frame f the convex quadrilateral (pixel coordinates, corners in order)
+    covers; cells off the tile read 1.0 (row_max, sat: a FramesIndex; indexed, not sliced, per frame). Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
     u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines)."""
     au, av, aq, ak = _edge(u0, v0, u1, v1)
     bu, bv, bq, bk = _edge(u1, v1, u2, v2)
@@ -240,8 +241,8 @@ def _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v
             c_k = max(c_k, 1.0)
             c0 = max(c0, 0)
             c1 = min(c1, cols - 1)
-        if c0 <= c1 and sat[r + 1, cols] != sat[r, cols]:  # a row with no non-free cell reads 0.0
-            v = _interval_max(row_max, rows, level_of, r, c0, c1)
+        if c0 <= c1 and sat[f, r + 1, cols] != sat[f, r, cols]:  # a row with no non-free cell reads 0.0
+            v = _interval_max(row_max, f, rows, level_of, r, c0, c1)
             if v > c_k:
                 c_k = v
     return c_k
@@ -344,8 +345,7 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
         c_sum = 0.0
         status = STATUS_FEASIBLE
         for k in range(n_steps):
-            row_max = row_max3[step_frame[k]]
-            sat = sat3[step_frame[k]]
+            f = step_frame[k]
             x = traj_x[i, k + 1]
             y = traj_y[i, k + 1]
             cpsi = math.cos(traj_psi[i, k + 1])
@@ -360,7 +360,7 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
                 r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) * inv_res)) - 1
                 r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) * inv_res)) + 1
                 if c0 >= 0 and r0 >= 0 and c1 < cols and r1 < rows:
-                    busy = sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0]
+                    busy = sat3[f, r1 + 1, c1 + 1] - sat3[f, r0, c1 + 1] - sat3[f, r1 + 1, c0] + sat3[f, r0, c0]
                     if busy == 0:
                         c_k = 0.0
             if c_k < 0.0:
@@ -373,7 +373,7 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(row_max, sat, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                c_k = _body_cost(row_max3, sat3, f, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
