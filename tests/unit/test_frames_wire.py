@@ -1,15 +1,19 @@
 """Time-indexed tiles into the planner core: which frame a step reads, the tile's age from recorded stamps, and
-the one-frame tile unchanged (services/local_planner/core/frames.py, wire.py)."""
+the one-frame tile unchanged (services/local_planner/core/frames.py, wire.py); and the node's stale-command
+decision, recorded so replay reproduces it (node.py)."""
 
 from __future__ import annotations
 
+import msgspec
 import numpy as np
 import pytest
 
-from common.schemas import Header, SdfTile
+from common.schemas import GlobalPath, Header, PlannerCommand, SdfTile, VehicleState
+from common.vehicle import load_vehicle
 from services.local_planner.core import Planner, PlannerState, TileIn
 from services.local_planner.core.frames import step_frames, tile_age_s
 from services.local_planner.core.planner import REASON_INVALID_SDF
+from services.local_planner.node import Decision, PlannerNode, Planners, Snapshot
 from services.local_planner.wire import tile_frames_in, tile_in
 from tests import factories as F
 
@@ -92,3 +96,43 @@ def test_a_crossing_predicted_where_the_vehicle_has_already_passed_does_not_stop
     assert out_moving.trajectory.source == "optimizer"
     assert out_moving.diagnostics.n_feasible == planner.params.optimizer.n_candidates
     assert out_smeared.trajectory.source == "stop" and out_smeared.diagnostics.n_feasible == 0
+
+
+def node_snapshot(stamp_ns: int) -> Snapshot:
+    h = lambda seq=0: Header("v", seq, stamp_ns)  # noqa: E731
+    n = 160
+    x = (np.arange(n) * 0.25).tolist()
+    path = GlobalPath(h(), "r1", 0, x, [0.0] * n, [0.0] * n, [2.0] * n, [0.0] * n, [1] * n, [0] * n)
+    clear = F.world_tile([], 0.0, 0.0).data
+    walker = F.world_tile([(0.9, -3.0, 1.3, 3.0)], 0.0, 0.0).data
+    frames = np.stack([clear] * 5 + [walker] * 2)
+    return Snapshot(state=VehicleState(h(), 0.0, 0.0, 0.0, 2.0, 0.0), path=path, sdf=sdf(frames, stamp_ns, 0.25),
+                    command=PlannerCommand(h(), True, "open_area_following", "r1"))
+
+
+def test_the_node_reads_frames_by_recorded_stamps_only():
+    """Two nodes given the same snapshot and cycle time publish the same trajectory to the bit (replay's
+    case); the tile's age, read from the stamps, picks the frames: the same tile a second older reads later
+    frames at every step."""
+    snap = node_snapshot(10_000_000_000)
+    cycle = 10_100_000_000
+    outs = [PlannerNode("v", Planners(load_vehicle("golf_cart"), "open_area_following", {})).cycle(snap, cycle)
+            for _ in range(2)]
+    a, b = (msgspec.json.encode(msgspec.structs.replace(o.trajectory, header=None)) for o in outs)
+    assert a == b and outs[0].trajectory.source == "optimizer"
+    late = PlannerNode("v", Planners(load_vehicle("golf_cart"), "open_area_following", {})).cycle(snap, cycle + 10**9)
+    assert late.plan.diagnostics.n_feasible < outs[0].plan.diagnostics.n_feasible  # frames 5-6 from 0.1 s on, where it still is
+
+
+def test_a_stale_command_is_a_recorded_decision_and_the_route_is_kept():
+    node = PlannerNode("v", Planners(load_vehicle("golf_cart"), "open_area_following", {}))
+    fresh = node_snapshot(10_000_000_000)
+    out = node.cycle(fresh, 10_000_000_000)
+    assert out.trajectory.source == "optimizer" and out.trajectory.inputs.unavailable == ""
+    stale = Snapshot(**{**fresh.__dict__, "command_age_s": 5.1})
+    out = node.cycle(stale, 10_100_000_000)
+    assert (out.trajectory.reason, out.trajectory.inputs.unavailable) == ("stale_command", "stale_command")
+    assert out.trajectory.source == "stop" and out.status.route_id == "r1" and node.state.route_id == "r1"
+    replayed = node.plan(fresh, Decision(out.trajectory.inputs.unavailable, False), 10_100_000_000)  # replay's path
+    assert replayed.trajectory.reason == "stale_command"
+    assert node.cycle(fresh, 10_200_000_000).trajectory.source == "optimizer"  # a fresh command drives on

@@ -5,6 +5,11 @@ cycle uses it, so swept point j (j = 1..N, j * dt after the cycle) is t_j = j * 
 reads frame min(floor(t_j / frame_step_s + 0.5), frames - 1): the nearest frame, a tie to the later one.
 age_s comes from recorded stamps only (the cycle time and the tile's header stamp), never from a clock, so
 replay picks the same frames.
+
+Who reads which frame: the stage 6 sweep (hard cut and C_obs) each step its own (`step_frames`); the blockage
+search frame 0, what blocks the route now (core/blockage.py); the lookahead's tile reach only the tile's shape,
+the same in every frame; the e-brake bypass and the completion rules read no tile at all (the e-brake holds
+the vehicle where it is, completion is the route and the state).
 """
 
 from __future__ import annotations
