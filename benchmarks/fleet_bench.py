@@ -411,8 +411,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--vehicles", type=int, default=20, help="vehicles every process serves (default 20)")
     p.add_argument("--duration", type=float, default=60.0, help="measured window, s (default 60)")
     p.add_argument("--obstacles", type=int, default=20, help="pedestrians in the hall (default 20)")
-    p.add_argument("--without", action="append", default=[], choices=SERVICES,
-                   help="leave a service out (e.g. the recorder); repeatable")
+    p.add_argument("--without", action="append", default=[], choices=["recorder"],
+                   help="leave the recorder out (every other service is needed to drive)")
     p.add_argument("--viz-hz", type=float, help="the recorder's viz_rate_hz (default: its own, 10 per vehicle and "
                                                  "topic; 0: no Foxglove viz topics)")
     p.add_argument("--keep", type=Path, help="keep the run's files (logs, recording) in this directory")
@@ -429,12 +429,19 @@ def main(argv: list[str] | None = None) -> int:
     services = tuple(s for s in SERVICES if s not in args.without)
     logs.configure("warning")
     say = (lambda m: print(m, file=sys.stderr)) if args.json else print
-    if args.keep:
-        args.keep.mkdir(parents=True, exist_ok=True)
-        result = run(args.vehicles, args.duration, args.obstacles, args.keep, services, args.viz_hz, progress=say)
-    else:
-        with tempfile.TemporaryDirectory(prefix="fleet-bench-") as tmp:
-            result = run(args.vehicles, args.duration, args.obstacles, Path(tmp), services, args.viz_hz, progress=say)
+    from deploy.launcher import LaunchError
+
+    try:
+        if args.keep:
+            args.keep.mkdir(parents=True, exist_ok=True)
+            result = run(args.vehicles, args.duration, args.obstacles, args.keep, services, args.viz_hz, progress=say)
+        else:
+            with tempfile.TemporaryDirectory(prefix="fleet-bench-") as tmp:
+                result = run(args.vehicles, args.duration, args.obstacles, Path(tmp), services, args.viz_hz,
+                             progress=say)
+    except LaunchError as exc:  # a service that did not start or never drove: named, with its log tail
+        print(f"bench fleet: {exc}", file=sys.stderr)
+        return 1
     print(json.dumps(result) if args.json else render(result))
     return 0
 
