@@ -26,7 +26,6 @@ import math
 import os
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -198,7 +197,6 @@ class Collected:
 
     samples: list[tuple[str, bytes]] = field(default_factory=list)
     active: set[str] = field(default_factory=set)  # vehicles whose planner reported active
-    lock: threading.Lock = field(default_factory=threading.Lock)
     recording: bool = False
 
 
