@@ -3,8 +3,10 @@
 The cases (`CASES`) are the ones the unit tests require the strategies to
 solve (tests/unit/test_global_planner_strategies.py imports them from here):
 the parking robot reversing into a 2.4 x 5.0 m bay between parked cars, the
-warehouse AMR turning round in a dead-end aisle, a detour round a wall, a
-field coverage, a route-graph route, and the replan of a vehicle stopped 0.45 m before pallets across its
+warehouse AMR turning round in a dead-end aisle (at the comfortable turning
+radius that takes four cusps, at the fallback two), a forward-only U-turn
+only the fallback radius fits (what a fallback costs: the comfortable search
+first runs out of poses), a detour round a wall, a field coverage, a route-graph route, and the replan of a vehicle stopped 0.45 m before pallets across its
 lane (eval_blocked_corridor's). Each case is planned `--repeat`
 times on one world (its setups cached after the first plan, as in the
 service); the bench prints planning time p50/p99 and the expanded nodes.
@@ -21,6 +23,7 @@ import sys
 import time
 from dataclasses import dataclass
 
+import msgspec
 import numpy as np
 
 from common.scenario import Polygon, World
@@ -66,6 +69,12 @@ AISLE_W = 2.0
 DEAD_END = World(bounds=(-3.0, -3.0, 12.0, AISLE_W + 3.0),
                  polygons=[box(0.0, -3.0, 12.0, 0.0), box(0.0, AISLE_W, 12.0, AISLE_W + 3.0)])
 
+# A corridor 2.8 m wide, open at neither end, for an AMR that cannot reverse: a forward U-turn fits at 1.05 x
+# R_min but not at the comfortable 1.25 (the search's fallback radius, and what it costs).
+UTURN_W = 2.8
+UTURN = World(bounds=(-1.0, -1.0, 12.0, UTURN_W + 1.0),
+              polygons=[box(-1.0, -1.0, 12.0, 0.0), box(-1.0, UTURN_W, 12.0, UTURN_W + 1.0)])
+
 # A hall with a wall across the straight route; a 1.5 m gap at its north end (or none).
 HALL_GAP = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 1.5)])
 HALL_SHUT = World(bounds=(0.0, -3.0, 12.0, 3.0), polygons=[box(5.9, -3.0, 6.1, 3.0)])
@@ -95,10 +104,13 @@ WAREHOUSE = World(bounds=(-3.0, -3.0, 33.0, 13.0), polygons=[box(2.0, 2.0, 13.0,
 
 def cases() -> dict[str, Case]:
     robot, amr, tractor = load_vehicle("parking_robot"), load_vehicle("warehouse_amr"), load_vehicle("tractor")
+    forward_amr = msgspec.structs.replace(amr, max_reverse_speed_mps=0.0)
     return {c.name: c for c in (
         Case("bay", robot, PARKING, _req((4.0, 3.5, 0.0), [BAY_GOAL], "hybrid_astar")),
         Case("dead_end", amr, DEAD_END, _req((10.0, AISLE_W / 2, 0.0), [(9.5, AISLE_W / 2, math.pi)],
                                              "hybrid_astar")),
+        Case("uturn_fallback", forward_amr, UTURN, _req((6.0, UTURN_W / 2, 0.0), [(3.0, UTURN_W / 2, math.pi)],
+                                                        "hybrid_astar")),
         Case("detour", amr, HALL_GAP, _req((1.0, 0.0, 0.0), [(11.0, 0.0, 0.0)], "hybrid_astar")),
         Case("blocked_replan", amr, CORRIDOR, _req(BLOCKED_START, [(22.0, -1.0)], "hybrid_astar",
                                                    avoid=[BLOCKED_AT])),

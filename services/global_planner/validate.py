@@ -7,7 +7,10 @@ changes; spacing <= max_spacing_m; |kappa| within the vehicle's limit
 (1 / min_turn_radius_m); heading and curvature that agree with the points
 (the body heading along travel, or against it in reverse; the heading change
 between points = kappa x spacing); and, when a raster is given, the footprint
-clear of the world by clearance_margin_m at every point (footprint.py).
+clear of the world by clearance_margin_m at every point (footprint.py), but
+for a path that starts nearer than that (a vehicle stopped by a blockage): in
+its first segment, until it is clearance_margin_m clear for good, it may come
+no nearer than its start, less one cell (`leaving_problem`).
 The core runs it on every plan; the tests run it on every strategy.
 """
 
@@ -72,11 +75,32 @@ def path_problems(path: DensePath, vehicle: VehicleProfile, params: PlannerParam
             problems.append(f"kappa at point {i} ({p['kappa'][i]:.3f}) does not match the heading change")
     if static is not None:
         clear = footprint_clearance(static, vehicle, p["x"], p["y"], p["psi"])
-        if clear.min() < params.clearance_margin_m - 1e-9:
-            i = int(clear.argmin())
+        margin = params.clearance_margin_m - 1e-9
+        first = seg == seg[0]  # the first segment: the way a vehicle stopped near an obstacle leaves it
+        near = np.flatnonzero(first & (clear < margin))
+        leaving = int(near[-1]) + 1 if len(near) and near[0] == 0 else 0  # up to the margin for good
+        problems += leaving_problem(clear[:leaving], static.resolution_m)
+        rest = clear[leaving:]
+        if len(rest) and rest.min() < margin:
+            i = leaving + int(rest.argmin())
             problems.append(f"footprint at point {i} ({p['x'][i]:.2f}, {p['y'][i]:.2f}) is {clear[i]:.2f} m from "
                             f"the world, less than clearance_margin_m={params.clearance_margin_m}")
     return problems
+
+
+def leaving_problem(clear: np.ndarray, resolution_m: float) -> list[str]:
+    """The points before a path is clearance_margin_m clear for good (its start was nearer): none inside the world,
+    none more than a cell nearer than the start (a vehicle stopped close to an obstacle leaves it, never closes in)."""
+    if not len(clear):
+        return []
+    if clear.min() <= 0.0:
+        i = int(clear.argmin())
+        return [f"footprint at point {i} overlaps the world (clearance {clear[i]:.2f} m)"]
+    if clear.min() < clear[0] - resolution_m:
+        i = int(clear.argmin())
+        return [f"footprint at point {i} is {clear[i]:.2f} m from the world: nearer than the path's start "
+                f"({clear[0]:.2f} m, inside clearance_margin_m) while leaving it"]
+    return []
 
 
 def path_length(path: DensePath) -> float:

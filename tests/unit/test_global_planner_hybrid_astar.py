@@ -264,3 +264,105 @@ def test_both_strategies_drop_the_same_leading_waypoints():
                           waypoints=[Pose2D(0.0, 0.0), Pose2D(10.0, 0.0)])
         out = plan(req, amr, world=PlannerWorld(OPEN))
         assert out.ok and set(out.path.direction) == {1}
+
+
+# -- the planning radius: comfortable, with a tighter fallback --------------------------------------------------
+def max_steering_curvature(path) -> float:
+    return float(np.abs(np.asarray(path.kappa)).max())
+
+
+def test_the_search_plans_at_the_comfortable_radius_where_a_path_exists():
+    """The bay is planned at min turning radius x search_turn_radius_margin: the tightest arc leaves the
+    tracker steering headroom (tan(delta) at 1/1.25 of the lock's)."""
+    case = CASES["bay"]
+    params = PlannerParams()
+    out = run(case, case.planner_world())
+    contract_holds(out, case, case.planner_world())
+    assert out.stats["turn_radius_margin"] == params.search_turn_radius_margin and out.stats["radius_fallbacks"] == 0
+    r = case.vehicle.min_turn_radius_m * params.search_turn_radius_margin
+    assert max_steering_curvature(out.path) <= 1.0 / r + 1e-9
+
+
+def test_no_path_at_the_comfortable_radius_falls_back_to_the_tighter_one():
+    """A forward-only U-turn in a 2.8 m corridor fits at 1.05 x R_min, not at 1.25: refused without the
+    fallback, planned with it, at the fallback's curvature."""
+    case = CASES["uturn_fallback"]
+    comfortable = PlannerParams(search_turn_radius_fallback_margin=PlannerParams().search_turn_radius_margin)
+    refused = run(case, case.planner_world(), comfortable)
+    assert not refused.ok and "unreachable" in refused.reason
+    out = run(case, case.planner_world())
+    contract_holds(out, case, case.planner_world())
+    fallback = PlannerParams().search_turn_radius_fallback_margin
+    assert out.stats["turn_radius_margin"] == fallback and out.stats["radius_fallbacks"] == 1
+    assert max_steering_curvature(out.path) == pytest.approx(1.0 / (case.vehicle.min_turn_radius_m * fallback))
+    assert set(out.path.direction) == {1}
+
+
+def test_a_turn_that_needs_many_cusps_at_the_comfortable_radius_takes_the_tighter_one():
+    """In the 2.0 m dead end the comfortable radius turns round in five points, the fallback in three."""
+    case = CASES["dead_end"]
+    five = run(case, case.planner_world(), PlannerParams(search_turn_radius_fallback_margin=1.25))
+    assert five.ok and five.stats["direction_changes"] == 4
+    out = run(case, case.planner_world())
+    assert out.ok and out.stats["direction_changes"] == 2 and out.stats["radius_fallbacks"] == 1
+
+
+def test_both_radii_failing_name_both_reasons():
+    case = CASES["unreachable"]
+    out = run(case, case.planner_world())
+    assert not out.ok and "at 1.25 x R_min" in out.reason and "at 1.05 x R_min" in out.reason
+
+
+def test_a_fallback_wider_than_the_comfortable_radius_is_a_config_error():
+    import msgspec
+
+    with pytest.raises(msgspec.ValidationError, match="search_turn_radius_fallback_margin"):
+        msgspec.convert({"search_turn_radius_margin": 1.1, "search_turn_radius_fallback_margin": 1.2}, PlannerParams)
+    assert PlannerParams(search_turn_radius_fallback_margin=1.25).search_turn_radius_margins() == (1.25,)
+
+
+# -- a start nearer the world than the search goes: leave it the way it came --------------------------------------
+def stuck_in_the_bay_mouth(gap_m: float = 0.03):
+    """The parking robot held beside the west car, reversing in 0.12 rad skewed, its footprint gap_m from it."""
+    case = CASES["bay"]
+    world = case.planner_world()
+    static = world.raster(validation_resolution(case.vehicle))
+    psi, y = -math.pi / 2 + 0.12, 8.0
+    xs = np.arange(13.9, 15.5, 0.005)
+    clear = footprint_clearance(static, case.vehicle, xs, np.full_like(xs, y), np.full_like(xs, psi))
+    x = float(xs[np.argmax(clear >= gap_m)])
+    req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=x, y=y, psi=psi), strategy="hybrid_astar",
+                      waypoints=[Pose2D(*BAY_GOAL)])
+    return case, world, static, req
+
+
+def test_a_replan_from_closer_than_the_margin_leaves_the_way_it_came_then_parks():
+    case, world, static, req = stuck_in_the_bay_mouth()
+    start_clear = footprint_clearance(static, case.vehicle, [req.start.x], [req.start.y], [req.start.psi])[0]
+    assert 0.0 < start_clear < PlannerParams().clearance_margin_m
+    out = plan(req, case.vehicle, PlannerParams(), world)
+    contract_holds(out, case, world)
+    p = out.path
+    assert p.direction[0] == 1 and out.stats["escape_m"] > 0.0  # out of the bay first: it came in reversing
+    first = [i for i, s in enumerate(p.segment_id) if s == 0]
+    clear = footprint_clearance(static, case.vehicle, np.take(p.x, first), np.take(p.y, first), np.take(p.psi, first))
+    assert clear.min() >= start_clear - static.resolution_m  # never nearer than it stood
+    assert (p.x[-1], p.y[-1]) == pytest.approx(BAY_GOAL[:2], abs=1e-6) and p.direction[-1] == -1
+
+
+def test_a_start_overlapping_the_world_is_still_refused():
+    case, world, _static, req = stuck_in_the_bay_mouth()
+    import msgspec
+
+    inside = msgspec.structs.replace(req, start=msgspec.structs.replace(req.start, x=req.start.x - 0.2))
+    out = plan(inside, case.vehicle, PlannerParams(), world)
+    assert not out.ok and "start" in out.reason and "inside an obstacle" in out.reason
+
+
+def test_the_contract_refuses_a_near_start_that_closes_in():
+    """A path may start nearer than the margin only to leave: one that comes nearer still breaks the contract."""
+    from services.global_planner.validate import leaving_problem
+
+    assert leaving_problem(np.array([0.03, 0.03, 0.05, 0.08]), 0.1) == []
+    assert "nearer than the path's start" in leaving_problem(np.array([0.3, 0.25, 0.15]), 0.1)[0]
+    assert "overlaps the world" in leaving_problem(np.array([0.03, 0.0]), 0.1)[0]

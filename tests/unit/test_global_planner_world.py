@@ -103,11 +103,11 @@ def test_a_path_breaking_the_contract_is_refused(third_party):
 
 
 def test_auto_falls_back_to_the_line_when_its_search_cannot_start_and_the_line_is_clear_of_avoided_regions():
-    # A start closer to an obstacle than hybrid_astar's margins allow: auto plans the plain line instead;
-    # a line through a region to avoid is still refused.
+    # A start whose footprint overlaps a post (hybrid_astar cannot start there): auto plans the plain line
+    # instead; a line through a region to avoid is still refused.
     import msgspec
 
-    world = PlannerWorld(World(bounds=(-5.0, -5.0, 30.0, 5.0), circles=[Circle(x=0.0, y=0.55, radius_m=0.2)]))
+    world = PlannerWorld(World(bounds=(-5.0, -5.0, 30.0, 5.0), circles=[Circle(x=0.0, y=0.4, radius_m=0.2)]))
     req = PlanRequest(vehicle="v", route_id="r", start=Pose2D(x=0.0, y=0.0, psi=0.0),
                       waypoints=[Pose2D(x=10.0, y=0.0)], strategy="auto")
     out = plan(req, AMR, world=world)

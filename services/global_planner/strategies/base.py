@@ -48,8 +48,12 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     time_budget_s: Annotated[float, Meta(gt=0.0, le=60.0)] = 3.0
     # hybrid_astar: expansions before it gives up (bounds memory as the time budget bounds time).
     max_expansions: Annotated[int, Meta(ge=100, le=5_000_000)] = 20_000
-    # hybrid_astar: turning radius of the motion primitives = min turning radius x this.
-    search_turn_radius_margin: Annotated[float, Meta(ge=1.0, le=3.0)] = 1.05
+    # hybrid_astar/coverage: turning radius of the motion primitives = min turning radius x this, so the local
+    # planner keeps steering headroom on the tightest arc (at 1.05 the parking robot needed 0.58 of its 0.6 rad
+    # lock and could not correct); only when no path exists at it, the search retries at
+    # min turning radius x `search_turn_radius_fallback_margin` (equal: no retry).
+    search_turn_radius_margin: Annotated[float, Meta(ge=1.0, le=3.0)] = 1.25
+    search_turn_radius_fallback_margin: Annotated[float, Meta(ge=1.0, le=3.0)] = 1.05
     # hybrid_astar: cost factor of reversing, and the cost (m) of each change of direction.
     reverse_penalty: Annotated[float, Meta(ge=1.0, le=10.0)] = 1.5
     direction_change_penalty_m: Annotated[float, Meta(ge=0.0, le=100.0)] = 3.0
@@ -61,6 +65,17 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # hybrid_astar: the last waypoint is approached along a straight this long (forward, else in reverse)
     # when it is clear and the leg is longer than twice it, so the vehicle arrives settled on its heading.
     final_straight_m: Annotated[float, Meta(ge=0.0, le=20.0)] = 1.0
+
+    def __post_init__(self) -> None:
+        if self.search_turn_radius_fallback_margin > self.search_turn_radius_margin:
+            raise ValueError(f"search_turn_radius_fallback_margin={self.search_turn_radius_fallback_margin} must be "
+                             f"<= search_turn_radius_margin={self.search_turn_radius_margin} (1.0 .. it): the "
+                             "fallback is the tighter radius")
+
+    def search_turn_radius_margins(self) -> tuple[float, ...]:
+        """The margins a search tries in order: the comfortable one, then (if tighter) the fallback."""
+        a, b = self.search_turn_radius_margin, self.search_turn_radius_fallback_margin
+        return (a,) if b >= a else (a, b)
 
 
 class PlanError(ValueError):

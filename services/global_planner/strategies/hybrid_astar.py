@@ -4,10 +4,19 @@ Per leg (start -> each waypoint in turn; a waypoint without `psi` is reached
 heading along the line from the previous pose; leading waypoints the start has
 already reached are dropped by the rule the waypoints strategy uses, reached.py):
 
+- **Turning radius.** The primitives turn at min turning radius x
+  `search_turn_radius_margin` (1.25): the tightest arc of the plan then needs
+  tan(delta) at 1/1.25 of the lock's, headroom the tracker corrects with (at
+  1.05 the parking robot held 0.46 of the 0.58 rad its reverse arc needed, its
+  lock 0.6, and entered the bay skewed). A leg with no path at it (or one
+  needing `_MANY_CUSPS` direction changes, where the tighter one may need
+  fewer) is searched again at `search_turn_radius_fallback_margin` (1.05); the
+  first search then gets half the expansions and of the time. One context
+  per radius (`setup`). Cost of a fallback: the failed search first (the
+  bench's uturn_fallback: ~8,500 expansions spent at 1.25 before 1.05 finds it).
 - **State and primitives.** A node is a rear-axle pose (continuous x, y; the
   heading on a lattice of `n_bins` headings offset by the start heading). Six
-  primitives (left, straight, right at the search radius = min turning radius x
-  `search_turn_radius_margin`; forward and, when the vehicle can, reverse) each
+  primitives (left, straight, right at the search radius; forward and, when the vehicle can, reverse) each
   run one heading bin of arc (length R x 2 pi / n_bins), so headings stay on the
   lattice and the sampled collision points of every (bin, primitive) are
   precomputed per leg. Duplicate detection on (x, y, heading bin) cells of one
@@ -61,8 +70,17 @@ already reached are dropped by the rule the waypoints strategy uses, reached.py)
   straight's start. A path that turned in its last 0.18 m had the AMR arrive
   0.3 rad off (the local planner completes on position).
 
+- **A start nearer the world than the search goes** (a vehicle stopped by a
+  blockage, or held beside a car, always starts close to it): if its
+  footprint is clear, the path first leaves it by the shortest straight or arc
+  at the search radius, forward or reverse, at most a vehicle length, along
+  which the footprint never comes nearer than at the start (`escape`; the way it
+  came in is such a move), and the search starts where that ends. validate.py
+  accepts such a first segment.
+
 It gives up (PlanError, the reason names it) on a start or goal inside an
-obstacle, an unreachable goal, or the time budget / expansion cap spent.
+obstacle, a start it cannot leave, an unreachable goal, or the time budget /
+expansion cap spent (at both radii: both reasons).
 """
 
 from __future__ import annotations
@@ -106,6 +124,7 @@ class Context:
     proximity: np.ndarray  # per cell: 0 (clearance >= preferred) .. 1 (the nearest `free` allows); inf off `free`
     outline: np.ndarray  # (n, 2) footprint outline points, rear-axle frame
     radius: float  # the search's turning radius
+    margin: float  # radius / the vehicle's min turning radius
     n_bins: int
     step: float  # primitive length
     coarse_cost: np.ndarray  # heuristic grid: cost per metre (1 + the proximity estimate); inf where no disk
@@ -116,11 +135,16 @@ class Context:
     can_reverse: bool
 
 
-def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> Context:
+def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> tuple[Context, ...]:
+    """One context per turning radius the search may try (params.search_turn_radius_margins), in order."""
+    return tuple(_context(world, vehicle, params, m) for m in params.search_turn_radius_margins())
+
+
+def _context(world, vehicle: VehicleProfile, params: PlannerParams, margin: float) -> Context:
     res = validation_resolution(vehicle)
     static = world.raster(res)
     outline = outline_samples(vehicle, res)
-    radius = vehicle.min_turn_radius_m * params.search_turn_radius_margin
+    radius = vehicle.min_turn_radius_m * margin
     clear = static.distance_m - math.sqrt(0.5) * res
     nearest = params.clearance_margin_m + check_slack(outline, res, radius)
     free = clear >= nearest
@@ -146,7 +170,8 @@ def setup(world, vehicle: VehicleProfile, params: PlannerParams) -> Context:
     coarse_clear = dist - math.sqrt(0.5) * res - vehicle.width_m / 2
     coarse_near = np.clip((params.preferred_clearance_m - coarse_clear) / span, 0.0, 1.0) if span > 0 else 0.0
     coarse_cost = np.where(coarse_free, 1.0 + params.clearance_cost * coarse_near, np.inf)
-    return Context(static=static, free=free, proximity=proximity, outline=outline, radius=radius, n_bins=n_bins, step=step,
+    return Context(static=static, free=free, proximity=proximity, outline=outline, radius=radius, margin=margin,
+                   n_bins=n_bins, step=step,
                    coarse_cost=coarse_cost, coarse_cell=cell, coarse_west=static.west_x,
                    coarse_north=static.north_y, can_reverse=vehicle.max_reverse_speed_mps > 0.0)
 
@@ -176,12 +201,13 @@ def _has_stub(pieces: list[Piece], min_run_m: float) -> bool:
 
 
 def plan(inp: StrategyInput) -> DensePath:
-    ctx: Context = inp.context
+    contexts: tuple[Context, ...] = inp.context
     if inp.start.psi is None:
         raise PlanError("start.psi is needed: the search starts from a pose")
     pose = (inp.start.x, inp.start.y, inp.start.psi)
     pieces: list[Piece] = []
-    stats = {"expanded_nodes": 0.0, "analytic_attempts": 0.0}
+    stats = {"expanded_nodes": 0.0, "analytic_attempts": 0.0, "turn_radius_margin": contexts[0].margin,
+             "radius_fallbacks": 0.0}
     last = len(inp.waypoints) - 1
     first = first_unreached(pose[:2], [(w.x, w.y) for w in inp.waypoints], inp.params.waypoint_reached_m)
     for i in range(first, last + 1):
@@ -190,10 +216,7 @@ def plan(inp: StrategyInput) -> DensePath:
         goal = (w.x, w.y, psi)
         if math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < 1e-6 and abs(wrap(goal[2] - pose[2])) < 1e-6:
             continue
-        straight = _Checks(ctx, inp).final_straight(pose, goal) if i == last else None
-        target = goal if straight is None else (straight.x, straight.y, straight.psi)
-        leg = _Leg(ctx, inp, pose, target, f"waypoints[{i}]", stats, named=goal)
-        pieces += leg.smooth(leg.search()) + ([straight] if straight is not None else [])
+        pieces += _plan_leg(contexts, inp, pose, goal, f"waypoints[{i}]", i == last, stats, first_leg=not pieces)
         pose = goal
     if not pieces:
         raise PlanError("every waypoint is the start pose: nothing to plan")
@@ -201,6 +224,71 @@ def plan(inp: StrategyInput) -> DensePath:
     out.stats.update(stats)
     out.stats["direction_changes"] = float(sum(a != b for a, b in zip(out.direction, out.direction[1:])))
     return out
+
+
+_MANY_CUSPS = 2  # a leg with this many direction changes at the comfortable radius is turning-limited: the
+# tighter radius is tried too and taken when it needs fewer (a 2.0 m dead end: five points at 1.25 R_min, three
+# at 1.05; every cusp is a stop, a steer at rest and a restart, worse than a tighter arc)
+
+
+def _plan_leg(contexts, inp: StrategyInput, pose, goal, name: str, last: bool, stats: dict,
+              first_leg: bool) -> list[Piece]:
+    """One leg at the comfortable turning radius, else at the tighter fallback: when none is found at the
+    comfortable one (a path the vehicle can just drive beats none), or when it needs _MANY_CUSPS and the tight
+    one fewer. With a fallback the comfortable search gets half the expansions and of the time left, so the
+    tight one still gets a search of its own."""
+    p = inp.params
+    errors: list[str] = []
+    chosen = None  # (pieces, context, escape)
+    for k, ctx in enumerate(contexts):
+        tighter_left = k + 1 < len(contexts)
+        cap = p.max_expansions // 2 if tighter_left else p.max_expansions
+        deadline = inp.deadline
+        if tighter_left and inp.clock is not None:
+            deadline = inp.clock() + 0.5 * max(inp.deadline - inp.clock(), 0.0)
+        try:
+            found = _leg_at(ctx, inp, pose, goal, name, last, stats, first_leg, cap, deadline)
+        except PlanError as exc:
+            if chosen is not None:
+                break  # the comfortable path stands
+            if not tighter_left:
+                if errors:  # both reasons: what stopped the comfortable radius, then the tight one
+                    exc = PlanError(f"{errors[0]}; at {ctx.margin:g} x R_min: {exc}")
+                    exc.stats = dict(stats)
+                raise exc
+            errors.append(f"at {ctx.margin:g} x R_min: {exc}")
+            continue
+        if chosen is None or _cusps(found[0]) < _cusps(chosen[0]):
+            chosen = (*found, ctx, k)
+        if _cusps(chosen[0]) < _MANY_CUSPS:
+            break
+    pieces, escape, ctx, k = chosen
+    if k:
+        stats["radius_fallbacks"] += 1
+    if escape is not None:
+        stats["escape_m"] = round(escape.length, 3)
+    stats["turn_radius_margin"] = min(stats["turn_radius_margin"], ctx.margin)
+    return pieces
+
+
+def _cusps(pieces: list[Piece]) -> int:
+    return sum(a.direction != b.direction for a, b in zip(pieces, pieces[1:]))
+
+
+def _leg_at(ctx: Context, inp: StrategyInput, pose, goal, name: str, last: bool, stats: dict, first_leg: bool,
+            cap: int, deadline: float) -> tuple[list[Piece], Piece | None]:
+    """The leg's pieces at one context's radius, and the escape they begin with (None: the start was clear)."""
+    checks = _Checks(ctx, inp)
+    # The vehicle's own pose nearer the world than the search may go (stopped by a blockage): leave it first,
+    # the shortest way that does not come nearer, then search from where it is clear.
+    escape = checks.escape(pose) if first_leg else None
+    begin = escape.end() if escape is not None else pose
+    straight = checks.final_straight(begin, goal) if last else None
+    target = goal if straight is None else (straight.x, straight.y, straight.psi)
+    leg = _Leg(ctx, inp, begin, target, name, stats, named=goal, cap=cap, deadline=deadline)
+    pieces = ([escape] if escape is not None else []) + leg.smooth(leg.search()) \
+        + ([straight] if straight is not None else [])
+    return pieces, escape
 
 
 class _Checks:
@@ -226,6 +314,44 @@ class _Checks:
             if self.pieces_clear([piece]):
                 return piece
         return None
+
+    def escape(self, pose) -> Piece | None:
+        """None when the search may start at `pose`; else the shortest straight or arc at the search radius,
+        forward or reverse, at most one vehicle length, along which the footprint never comes nearer the world
+        than at `pose` (less half a cell) and which ends where the search may go: a vehicle stopped close to a
+        blockage leaves the way it came. PlanError when the pose is inside an obstacle or no such move exists."""
+        x, y, psi = pose
+        if self.poses_clear(np.array([x]), np.array([y]), np.array([psi])):
+            return None
+        ctx, v, res = self.ctx, self.inp.vehicle, self.ctx.static.resolution_m
+        where = f"start ({x:.2f}, {y:.2f}, psi {psi:.2f})"
+        start_clear = float(footprint_clearance(ctx.static, v, [x], [y], [psi])[0])
+        if start_clear <= 0.0:
+            raise PlanError(f"{where} is inside an obstacle: the footprint overlaps the world")
+        if not self._axle_clear(np.array([x]), np.array([y])).all():
+            raise PlanError(f"{where} lies in a region to avoid")
+        step = res / 2
+        s = step * np.arange(1, int(math.ceil(v.length_m / step)) + 1)
+        best: Piece | None = None
+        for d in (1, -1) if ctx.can_reverse else (1,):
+            for c in (0.0, 1.0 / ctx.radius, -1.0 / ctx.radius):
+                px, py, ppsi = Piece(x, y, psi, v.length_m, c, d).at(s)
+                ok = (footprint_clearance(ctx.static, v, px, py, ppsi) >= start_clear - 0.5 * res) \
+                    & self._axle_clear(px, py)
+                n_ok = int(np.argmin(ok)) if not ok.all() else len(s)  # the move is good up to here
+                ox, oy = self._outline_at(px[:n_ok], py[:n_ok], ppsi[:n_ok])
+                st = ctx.static
+                clear = rows_free(ctx.free, st.west_x, st.north_y, st.resolution_m, ox, oy)
+                if clear.any():
+                    length = float(s[int(np.argmax(clear))])
+                    if best is None or length < best.length - 1e-9:
+                        best = Piece(x, y, psi, length, c, d)
+        if best is None:
+            slack = check_slack(ctx.outline, res, ctx.radius)
+            raise PlanError(f"{where}: the footprint is {start_clear:.2f} m from an obstacle, nearer than the search "
+                            f"goes (clearance_margin_m + {slack:.2f} m), and no straight or arc of up to "
+                            f"{v.length_m:g} m leaves it without coming nearer")
+        return best
 
     def _axle_clear(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         if not len(self.avoid):
@@ -279,10 +405,13 @@ class _Leg(_Checks):
     """One search from a pose to a goal pose."""
 
     def __init__(self, ctx: Context, inp: StrategyInput, start, goal, goal_name: str, stats: dict,
-                 named=None) -> None:
-        """`named`: the pose the refusals name when the search aims elsewhere (the final straight's start)."""
+                 named=None, cap: int | None = None, deadline: float | None = None) -> None:
+        """`named`: the pose the refusals name when the search aims elsewhere (the final straight's start);
+        `cap`, `deadline`: this search's share of max_expansions and of the time budget."""
         super().__init__(ctx, inp)
         self.stats = stats
+        self.cap = inp.params.max_expansions if cap is None else cap
+        self.deadline = inp.deadline if deadline is None else deadline
         self.goal_name, self.real_goal = goal_name, named if named is not None else goal
         self._check_pose("start", start)
         self._check_pose(goal_name, goal)
@@ -432,10 +561,11 @@ class _Leg(_Checks):
                 continue
             closed.add(key)
             expanded += 1
-            if expanded % 64 == 0 and self.inp.out_of_time():
+            if expanded % 64 == 0 and self._out_of_time():
                 self._give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
-            if expanded > p.max_expansions:
-                self._give_up(expanded, f"max_expansions={p.max_expansions} reached")
+            if expanded > self.cap:
+                what = "max_expansions" if self.cap == p.max_expansions else "half of max_expansions"
+                self._give_up(expanded, f"{what}={p.max_expansions} reached")
             hx = h(x, y, float(thetas[b]))
             interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
             if expanded % interval == 0:
@@ -479,6 +609,9 @@ class _Leg(_Checks):
                 heapq.heappush(heap, (f, counter, len(xs) - 1))
                 counter += 1
         self._give_up(expanded, "every pose reachable from the start was searched", unreachable=True)
+
+    def _out_of_time(self) -> bool:
+        return self.inp.clock is not None and self.inp.clock() > self.deadline
 
     def _give_up(self, expanded: int, why: str, unreachable: bool = False):
         self.stats["expanded_nodes"] += expanded
@@ -534,7 +667,7 @@ class _Leg(_Checks):
         while i < n:
             replaced = False
             gap = n - i
-            while gap >= 2 and not self.inp.out_of_time():
+            while gap >= 2 and not self._out_of_time():
                 j = i + gap
                 original = sum(costs[i:j])
                 for cand in reeds_shepp.connections(poses[i], poses[j], self.ctx.radius, limit=3):
