@@ -111,6 +111,10 @@ def test_the_generated_world_and_descriptor_load(tmp_path):
     assert all(desc.vehicles_of(p) == vehicles for p in desc.process)
     (mm,) = [p for p in desc.process if p.name == "mission_manager"]
     assert mm.args == ["--autostart"]
+    params = tmp_path / "recorder.toml"
+    desc_path.write_text(fleet_descriptor(vehicles, path, ("recorder", "threat"), recorder_params=params))
+    assert [(p.name, p.args, p.scheduling) for p in load_descriptor(desc_path).process] == [
+        ("recorder", ["--params", str(params)], "background"), ("threat", [], "realtime")]
 
 
 def test_the_loops_own_count_of_missed_slots():
