@@ -196,6 +196,11 @@ class Deployment:
     ) -> None:
         self.descriptor = descriptor
         self.scenario: Scenario | None = load_scenario(descriptor.scenario) if descriptor.scenario else None
+        if self.scenario is not None and self.scenario.fleet:  # each vehicle must have its own start and mission
+            unknown = [v for v in descriptor.vehicles if v not in self.scenario.vehicle_ids()]
+            if unknown:
+                raise ConfigError(f"vehicles {unknown} are not in the fleet of scenario {self.scenario.name!r} "
+                                  f"({', '.join(self.scenario.vehicle_ids())})")
         self.run = run or run_name(descriptor)
         self.run_dir = Path(recordings_dir) / self.run
         self.log_dir = self.run_dir / "logs"
@@ -352,7 +357,9 @@ class Deployment:
             or ["--mode", self.descriptor.bus.mode]
         router = local_endpoint(self.router_endpoints[on.name]) if on is not None else self.router_endpoint
         args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
-        if self.scenario is not None:
+        # The recorder reads one profile and one mission off its scenario, which a fleet scenario does not have
+        # (each vehicle's are in its view): until it reads the views, it records a fleet run without it.
+        if self.scenario is not None and not (self.scenario.fleet and proc.service_name == "recorder"):
             args += ["--scenario", self.scenario.source]
         if proc.service_name == "recorder":
             out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")
@@ -553,6 +560,11 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def fleet_vehicles(scenario: str | None) -> list[str]:
+    """A fleet scenario given on the command line names the vehicles to serve ([] otherwise: the descriptor's)."""
+    return load_scenario(scenario).vehicle_ids() if scenario else []
+
+
 def progress_printer(console):
     """An on_progress callback that prints one line per started process."""
 
@@ -577,8 +589,8 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(stderr=True)
     logs.configure("warning")
     try:
-        desc = override(load_descriptor(args.descriptor), scenario=args.scenario, vehicles=args.vehicle,
-                        threat=args.threat)
+        desc = override(load_descriptor(args.descriptor), scenario=args.scenario,
+                        vehicles=args.vehicle or fleet_vehicles(args.scenario), threat=args.threat)
         dep = Deployment(desc, recordings_dir=args.recordings, host=args.host, on_progress=progress_printer(console))
     except ConfigError as exc:
         console.print(f"[red]launch: {exc}[/red]")
