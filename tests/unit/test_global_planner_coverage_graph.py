@@ -121,3 +121,46 @@ def test_auto_picks_from_the_task():
     out = plan(msgspec.structs.replace(CASES["detour"].request, strategy="auto"), CASES["detour"].vehicle,
                world=CASES["detour"].planner_world())
     assert out.ok and out.strategy == "hybrid_astar"
+
+
+def straight_forward_runs(path) -> list[float]:
+    """Lengths of the forward straight runs longer than a metre (the rows, with their run-in and run-out)."""
+    out, start = [], None
+    for i in range(len(path.x) + 1):
+        on = i < len(path.x) and path.direction[i] == 1 and abs(path.kappa[i]) < 1e-9
+        if on and start is None:
+            start = i
+        elif not on and start is not None:
+            length = float(np.hypot(np.diff(path.x[start:i]), np.diff(path.y[start:i])).sum())
+            if length > 1.0:
+                out.append(length)
+            start = None
+    return out
+
+
+def test_rows_are_entered_along_a_run_in_and_the_last_runs_out(field_world):
+    """Each row starts after up to row_run_in_m of straight in the headland (the tracker settles off the turn
+    before the implement starts), and the last row runs out as far (the vehicle comes to rest beyond it)."""
+    run_in = PlannerParams().row_run_in_m
+    bare = plan(COVER.request, COVER.vehicle, PlannerParams(row_run_in_m=0.0), field_world)
+    out = cover(field_world)
+    contract(out, COVER.vehicle, field_world)
+    assert out.stats["covered_fraction"] == bare.stats["covered_fraction"]  # the rows themselves are the same
+    n = int(out.stats["rows"])
+    rows, rows_bare = straight_forward_runs(out.path)[-n:], straight_forward_runs(bare.path)[-n:]  # not the join
+    extra = np.array(rows) - np.array(rows_bare)
+    assert (extra >= run_in / 2 - 1e-6).all()  # at least the halved run-in fits
+    assert extra[-1] >= extra[:-1].min() + run_in / 2 - 1e-6  # and the run-out after the last row
+
+
+def test_turns_that_do_not_fit_at_the_comfortable_radius_use_the_tighter_one(field_world):
+    """A forward-only tractor, 10 m swaths, a 10 m headland: its loop turns fit at 1.05 x R_min, not at 1.25."""
+    forward = msgspec.structs.replace(COVER.vehicle, max_reverse_speed_mps=0.0)
+    req = msgspec.structs.replace(COVER.request, implement_width_m=10.0, headland_m=10.0)
+    comfortable = PlannerParams(search_turn_radius_fallback_margin=PlannerParams().search_turn_radius_margin)
+    refused = plan(req, forward, comfortable, field_world)
+    assert not refused.ok and "does not fit" in refused.reason
+    out = plan(req, forward, PlannerParams(), field_world)
+    contract(out, forward, field_world)
+    assert out.stats["turn_radius_margin"] == PlannerParams().search_turn_radius_fallback_margin
+    assert set(out.path.direction) == {1}

@@ -32,12 +32,10 @@ SEED = 0
 # The rows must paint this share of the field inside the headland (the headland itself is turning ground).
 INSIDE_HEADLAND_COVERED = 0.95
 KNOWN_FAILURES = {
-    "eval_parking_garage": "reverse into the bay: the arc (1.05 R_min) needs 0.58 of the robot's 0.6 rad lock; "
-                           "the obstacle term of the bay's neighbours outweighs the path term, the robot "
-                           "understeers the arc by 0.1 rad, enters the bay 0.12 rad skewed and is held beside "
-                           "the neighbour car",
-    "eval_field_coverage": "completes within its criteria on seeds 0-2, but the straight forward samples paint "
-                           "94.4 % of the field inside the headland (< 95 %): not yet known which rows fall short",
+    "eval_parking_garage": "the local planner stops 1.45 m short of the bay's goal (no_feasible_trajectory): on the "
+                           "path's last segment its lookahead is not capped at the path's end (only at a cusp), so "
+                           "every rollout runs lookahead_min_m = 2.0 m and its tail reaches the back wall 0.5 m "
+                           "behind the parked robot's bumper",
 }
 
 

@@ -65,6 +65,10 @@ class PlannerParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     # hybrid_astar: the last waypoint is approached along a straight this long (forward, else in reverse)
     # when it is clear and the leg is longer than twice it, so the vehicle arrives settled on its heading.
     final_straight_m: Annotated[float, Meta(ge=0.0, le=20.0)] = 1.0
+    # coverage: each row is entered along up to this much straight in the headland (the turn ends that far
+    # before the row; halved, then none, when it does not fit), and the last row runs out as far, so the
+    # tracker has settled off a turn where the implement starts and comes to rest beyond the last row.
+    row_run_in_m: Annotated[float, Meta(ge=0.0, le=20.0)] = 2.0
 
     def __post_init__(self) -> None:
         if self.search_turn_radius_fallback_margin > self.search_turn_radius_margin:

@@ -12,9 +12,16 @@ the turning radius + the vehicle's front + half its width).
 - Headland turns join a row's end pose to the next row's start pose with the
   shortest Reeds-Shepp word (reeds_shepp.py) that keeps the footprint inside
   the field: with row spacing >= 2R (R: min turning radius x
-  search_turn_radius_margin) that is a forward loop turn (arc, straight,
+  search_turn_radius_margin, else x search_turn_radius_fallback_margin when a
+  turn does not fit at it) that is a forward loop turn (arc, straight,
   arc); below 2R a fishtail with a reverse segment (C|C|C), or a forward bulb
   (C S C turning away first) when the vehicle cannot reverse.
+- Run-in and run-out: a turn ends `row_run_in_m` (halved, then none, when
+  that does not fit) before the next row on its line, and the last row runs
+  out as far into the headland. At 1.05 R_min and no run-in the tractor of
+  eval_field_coverage reached each row after a fishtail 0.13-0.17 rad off its
+  heading and still turning (0.1 rad/s), so the first 1.6-2.6 m of the rows
+  were not driven straight, and it braked to its final stop on the last row.
 - The route starts at whichever end of the first or last row is nearest the
   vehicle, reached by a clear Reeds-Shepp word from the start pose when there
   is one (else the path starts at the row, with a warning).
@@ -140,9 +147,10 @@ def plan(inp: StrategyInput) -> DensePath:
         raise PlanError("implement_width_m is needed: the swath of one row")
     v = inp.vehicle
     width = inp.implement_width_m
-    radius = v.min_turn_radius_m * inp.params.search_turn_radius_margin
     ring = field_polygon(inp)
-    headland = inp.headland_m if inp.headland_m is not None else radius + v.front_m + v.width_m / 2
+    margins = inp.params.search_turn_radius_margins()
+    default_headland = v.min_turn_radius_m * margins[0] + v.front_m + v.width_m / 2
+    headland = inp.headland_m if inp.headland_m is not None else default_headland
     inner = inset(ring, headland)
     if len(inner) < 3:
         raise PlanError(f"headland_m={headland:.2f} leaves no field to cover inside the boundary")
@@ -153,40 +161,91 @@ def plan(inp: StrategyInput) -> DensePath:
     if not row_list:
         raise PlanError("no row fits inside the headland")
     row_list = _nearest_order(row_list, inp)
-    static = inp.context
+    # The comfortable turning radius first (steering headroom for the tracker), the tighter one when a turn
+    # does not fit at it.
+    for k, margin in enumerate(margins):
+        radius = v.min_turn_radius_m * margin
+        try:
+            pieces, warnings = _route(row_list, radius, ring, inp)
+            break
+        except _NoFit as exc:
+            if k + 1 == len(margins):
+                raise PlanError(f"the headland turn after row {exc.row} does not fit in the field (headland_m="
+                                f"{headland:.2f}, row spacing {width:.2f} m, turning radius {radius:.2f} m): "
+                                "widen the headland") from None
+    out = densify(pieces, inp.v_forward_mps, inp.v_reverse_mps, inp.params.max_spacing_m)
+    out.warnings += warnings
+    out.stats.update(covered_fraction=round(covered_fraction(ring, row_list, width), 4),
+                     path_length_m=round(total_length(pieces), 3), rows=float(len(row_list)),
+                     headland_m=round(headland, 3), turn_radius_margin=margin)
+    return out
+
+
+class _NoFit(Exception):
+    def __init__(self, row: int) -> None:
+        self.row = row
+
+
+def _route(row_list, radius: float, ring, inp: StrategyInput) -> tuple[list[Piece], list[str]]:
+    """The pieces at one turning radius: the lead from the start, rows, headland turns. Each row is entered
+    along up to `row_run_in_m` of straight in the headland (the turn ends that much before it, shortened to
+    what fits) so the tracker is settled off the turn where the row starts, and the last row runs out as far
+    so the vehicle comes to rest beyond it. _NoFit(row) when the turn after that row does not fit."""
+    v, static, run = inp.vehicle, inp.context, inp.params.row_run_in_m
     outline = outline_samples(v, 0.5)
+    runs = (run, run / 2, 0.0) if run > 0.0 else (0.0,)
     pieces: list[Piece] = []
     warnings: list[str] = []
+
+    def entered(i: int, connect) -> tuple[float, list[Piece] | None]:
+        """The longest run-in before row i that `connect(lead pose)` reaches, and the connection."""
+        x, y, psi = _row_pose(row_list[i])
+        for lead in runs:
+            pose = (x - lead * math.cos(psi), y - lead * math.sin(psi), psi)
+            if lead and not _straight_inside(pose, lead, ring, outline, inp, static):
+                continue
+            found = connect(pose)
+            if found is not None:
+                return lead, found
+        return 0.0, None
+
     start = (inp.start.x, inp.start.y, inp.start.psi)
-    first_pose = _row_pose(row_list[0])
-    if inp.start.psi is not None and math.dist(start[:2], first_pose[:2]) > 0.05:
-        lead = _connect(start, first_pose, radius, inp, static, ring=None, outline=outline)
-        if lead is None:
+    lead = 0.0
+    if inp.start.psi is not None and math.dist(start[:2], _row_pose(row_list[0])[:2]) > 0.05:
+        lead, join = entered(0, lambda pose: _connect(start, pose, radius, inp, static, ring=None, outline=outline))
+        if join is None:
             warnings.append("no clear Reeds-Shepp connection from the start to the first row: the path starts at it")
         else:
-            pieces += lead
+            pieces += join
     for i, (a, b) in enumerate(row_list):
         pose = _row_pose((a, b))
-        pieces.append(Piece(pose[0], pose[1], pose[2], float(np.linalg.norm(b - a)), 0.0, 1))
+        length = float(np.linalg.norm(b - a))
+        if i + 1 == len(row_list):  # the run-out: the vehicle brakes to rest past the last row, not on it
+            end = (float(b[0]), float(b[1]), pose[2])
+            length += next((r for r in runs if not r or _straight_inside(end, r, ring, outline, inp, static)), 0.0)
+        c, s_ = math.cos(pose[2]), math.sin(pose[2])
+        pieces.append(Piece(pose[0] - lead * c, pose[1] - lead * s_, pose[2], lead + length, 0.0, 1))
         if inp.out_of_time():
             raise PlanError(f"the time budget ({inp.params.time_budget_s:g} s) ran out after row {i} of "
                             f"{len(row_list)}")
         if i + 1 < len(row_list):
             end = (float(b[0]), float(b[1]), pose[2])
             spacing = float(np.linalg.norm(row_list[i + 1][0] - b))
-            turn = _connect(end, _row_pose(row_list[i + 1]), radius, inp, static, ring=ring, outline=outline,
-                            loop=spacing >= 2 * radius - 1e-9)
+            lead, turn = entered(i + 1, lambda target: _connect(end, target, radius, inp, static, ring=ring,
+                                                                 outline=outline, loop=spacing >= 2 * radius - 1e-9))
             if turn is None:
-                raise PlanError(f"the headland turn after row {i} does not fit in the field (headland_m="
-                                f"{headland:.2f}, row spacing {width:.2f} m, turning radius {radius:.2f} m): "
-                                "widen the headland")
+                raise _NoFit(i)
             pieces += turn
-    out = densify(pieces, inp.v_forward_mps, inp.v_reverse_mps, inp.params.max_spacing_m)
-    out.warnings += warnings
-    out.stats.update(covered_fraction=round(covered_fraction(ring, row_list, width), 4),
-                     path_length_m=round(total_length(pieces), 3), rows=float(len(row_list)),
-                     headland_m=round(headland, 3))
-    return out
+    return pieces, warnings
+
+
+def _straight_inside(pose, length: float, ring, outline, inp: StrategyInput, static) -> bool:
+    """A forward straight of `length` from `pose` keeps the footprint inside the field and clear of the world."""
+    x, y, psi = sample_poses([Piece(*pose, length, 0.0, 1)], 0.5)
+    if not _inside(ring, outline, x, y, psi):
+        return False
+    x, y, psi = sample_poses([Piece(*pose, length, 0.0, 1)], inp.params.max_spacing_m)
+    return bool(footprint_clearance(static, inp.vehicle, x, y, psi).min() >= inp.params.clearance_margin_m)
 
 
 def _row_pose(row) -> tuple[float, float, float]:
