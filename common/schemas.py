@@ -395,7 +395,7 @@ class InputRefs(msgspec.Struct, frozen=True):
     threat_seq: int = -1
     command_seq: int = -1
     ebrake_seq: int = -1
-    unavailable: str = ""  # the staleness decision given to the core: "", "stale_state", "stale_sdf"
+    unavailable: str = ""  # the staleness decision given to the core: "", "stale_state", "stale_sdf", "stale_command"
     emergency: bool = False  # the emergency flag given to the core (e-brake key or assessment, even a stale one)
 
 
