@@ -11,7 +11,7 @@ from benchmarks.fleet_bench import (
     cpu_share,
     fleet_descriptor,
     fleet_scenario,
-    lanes_for,
+    lane_length_m,
     loop_stats_in,
     max_gap_ns,
     missed_cycles,
@@ -96,15 +96,19 @@ def test_loop_stats_count_only_intervals_inside_the_window():
 
 def test_the_generated_world_and_descriptor_load(tmp_path):
     path = tmp_path / "fleet_bench.toml"
-    path.write_text(fleet_scenario(60.0, obstacles=20))
-    sc = load_scenario(path)
-    assert len(sc.actors) == 20
-    lanes = lanes_for(60.0)
-    assert len(sc.mission.waypoints) == 2 * lanes
-    route_m = sum(abs(b[0] - a[0]) + abs(b[1] - a[1]) for a, b in zip(sc.mission.waypoints, sc.mission.waypoints[1:]))
-    assert route_m > 1.2 * (60.0 + 60.0)  # outlasts the start and the window at the AMR's top speed
-    desc_path = tmp_path / "fleet.toml"
     vehicles = [f"v{i:02d}" for i in range(1, 21)]
+    path.write_text(fleet_scenario(vehicles, 60.0, obstacles=20))
+    sc = load_scenario(path)
+    assert sc.vehicle_ids() == vehicles
+    length = lane_length_m(60.0)
+    assert length >= 1.2 * (60.0 + 60.0)  # outlasts the start and the window at the AMR's top speed
+    for k, v in enumerate(vehicles):  # each its own lane, 3 m apart, and its own pedestrians beside it
+        view = sc.for_vehicle(v)
+        assert (view.start.x, view.start.y) == (0.0, 3.0 * k)
+        assert [list(w) for w in view.mission.waypoints] == [[0.0, 3.0 * k], [length, 3.0 * k]]
+        assert len(view.actors) == 20 and {a.path[0][1] for a in view.actors} == {3.0 * k - 1.5, 3.0 * k + 1.5}
+        assert min(a.path[0][0] for a in view.actors) == 5.0 and max(a.path[0][0] for a in view.actors) == 9.0
+    desc_path = tmp_path / "fleet.toml"
     desc_path.write_text(fleet_descriptor(vehicles, path))
     desc = load_descriptor(desc_path)
     assert desc.vehicles == vehicles and len(desc.process) == 6
