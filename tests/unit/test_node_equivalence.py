@@ -116,7 +116,9 @@ def shell_outputs(events: list[Event], scenario_name: str = "construction_pedest
     for ev in events:
         now["ns"], now["s"] = ev.cycle_ns, ev.cycle_ns * 1e-9
         for name, msg in ev.inputs.items():
-            if msg is not None and delivered.get(name) is not msg:
+            # The mission manager repeats its command at 2 Hz (a heartbeat the shell ages: stale_command);
+            # the evaluator holds one object while the command stands, so the shell gets it every cycle.
+            if msg is not None and (delivered.get(name) is not msg or name == "command"):
                 key = TOPIC_OF[name].for_vehicle(VEHICLE_ID)
                 delivered[name] = msg
                 record(key, msg)
