@@ -4,6 +4,8 @@ across raises it as the baseline does; the latch and its release are the baselin
 
 from __future__ import annotations
 
+import msgspec
+
 from common.scenario import load_scenario
 from common.schemas import Header, Obstacle, PerceivedObstacles, VehicleState
 from services.threat import registry
@@ -71,3 +73,33 @@ def test_the_latch_releases_only_after_the_corridor_was_clear_for_release_clear_
         flags.append(result.emergency)
     # Clear from t = 0.1 s (a tentative track is not coasted): held until 1.1 s (release_clear_s = 1 s).
     assert flags == [True] * 10 + [False] * 2
+
+
+def _assess_once(arrival_test: bool, y: float, vy: float, x: float):
+    """One pedestrian at (x, y) walking north at vy, tracked for 1.2 s, assessed from STATE."""
+    model = registry.from_scenario("predictive", SCENARIO)
+    model.mp = msgspec.structs.replace(model.mp, arrival_test=arrival_test)
+    mstate, result = model.initial_state(), None
+    for i in range(13):
+        t_ns = i * 100_000_000
+        ob = Obstacle(id="ped", kind="pedestrian", x=x, y=y + vy * (i - 12) * 0.1, radius_m=0.3, vx=0.0, vy=vy)
+        mstate = model.observe(mstate, PerceivedObstacles(header=Header(vehicle="v", seq=i, stamp_ns=t_ns),
+                                                         obstacles=[ob]))
+        result, mstate = model.assess(mstate, STATE, [ob], t_ns)
+    return result
+
+
+def test_a_pedestrian_leaving_the_corridor_before_the_vehicle_could_get_there_does_not_count():
+    # 11 m of free travel: at 3 m/s (and full acceleration) the truck's front needs > 2.5 s to get there; the
+    # pedestrian, already at the corridor's edge walking out at 1.5 m/s, is out (grown disk too) well before.
+    far = _assess_once(arrival_test=True, y=0.9, vy=1.5, x=15.2)
+    assert far.forward_distance_m is None and far.severity == 0.0 and not far.emergency_raw
+    assert _assess_once(arrival_test=False, y=0.9, vy=1.5, x=15.2).forward_distance_m is not None
+    # The same pedestrian 2.2 m ahead is met before it is out: it counts, and raises the e-brake.
+    near = _assess_once(arrival_test=True, y=0.9, vy=1.5, x=PED_X)
+    assert near.obstacle_id == "ped" and near.emergency_raw
+
+
+def test_a_pedestrian_standing_in_the_corridor_counts_however_far():
+    far = _assess_once(arrival_test=True, y=0.0, vy=0.0, x=15.2)
+    assert far.obstacle_id == "ped" and abs(far.forward_distance_m - 11.0) < 0.05

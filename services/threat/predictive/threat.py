@@ -24,8 +24,9 @@ The assessment (`assess`): the baseline's corridor test (kernels.corridor_disks)
 of each obstacle at now + j PREDICTION_STEP_S, j = 0 .. prediction_s / 0.25, on
 its predicted trajectory (velocity: the trajectory's there), radius grown by
 min(ebrake_sigmas sigma, max_growth_m) (0 by default: the e-brake reads the
-mean prediction, the planner's tile the grown disks); the nearest counts as in
-the baseline, then the baseline's static finding, severity, danger and latch
+mean prediction, the planner's tile the grown disks); of the points the
+vehicle could reach before the obstacle's grown disk has left the corridor for
+good (`arrival_test`, `_reachable`) the nearest counts as in the baseline, then the baseline's static finding, severity, danger and latch
 (core/assessment.py `evaluate`) unchanged.
 """
 
@@ -69,6 +70,9 @@ class ModelParams(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     max_growth_m: Annotated[float, Meta(ge=0.0, le=5.0)] = 1.0
     # The corridor test's disks grow by this many sigmas (capped the same): 0 = the mean prediction.
     ebrake_sigmas: Annotated[float, Meta(ge=0.0, le=5.0)] = 0.0
+    # A corridor point counts only if the vehicle could reach it before the obstacle's grown disk has left the
+    # corridor for good (README.md, "Severity, danger and the e-brake"); false: every corridor point counts.
+    arrival_test: bool = True
     # The tracker ([model.tracker]).
     tracker: TrackerParams = TrackerParams()
 
@@ -205,13 +209,12 @@ class PredictiveThreat:
         p = self.params
         n_t = int(math.ceil(p.prediction_s / kernels.PREDICTION_STEP_S - 1e-9)) if p.prediction_s > 0.0 else 0
         times = np.minimum(np.arange(n_t + 1) * kernels.PREDICTION_STEP_S, p.prediction_s)
-        disks = self.disks_at(predicted, times, now_ns, self.mp.ebrake_sigmas)
-        rows = np.ascontiguousarray(disks.reshape(-1, 5))
-        gaps, closing = np.empty(len(rows)), np.empty(len(rows))
-        kernels.corridor_disks(rows, 0.0, abs(float(speed_mps)), *corridor.arc(), float(corridor.lead_m),
-                               float(corridor.half_width_m), float(corridor.outer_extra_m), float(corridor.length_m),
-                               gaps, closing)
-        gaps, closing = gaps.reshape(len(predicted), -1), closing.reshape(len(predicted), -1)
+        gaps, closing = self._in_corridor(corridor, speed_mps, self.disks_at(predicted, times, now_ns,
+                                                                             self.mp.ebrake_sigmas))
+        if self.mp.arrival_test:
+            grown, _ = self._in_corridor(corridor, speed_mps, self.disks_at(
+                predicted, times, now_ns, max(self.mp.growth_sigmas, self.mp.ebrake_sigmas)))
+            gaps = np.where(self._reachable(gaps, grown, times, speed_mps, corridor.direction), gaps, np.nan)
         findings = []
         for i, ob in enumerate(predicted):
             hit = np.flatnonzero(~np.isnan(gaps[i]))
@@ -219,6 +222,45 @@ class PredictiveThreat:
                 j = int(hit[np.argmin(gaps[i, hit])])  # argmin: the first of equal gaps
                 findings.append(Finding(ob.obstacle_id, float(gaps[i, j]), float(closing[i, j]), static=False))
         return findings
+
+
+    @staticmethod
+    def _in_corridor(corridor, speed_mps: float, disks: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(n, times) gap (NaN: out of the corridor) and closing speed of each disk at each time."""
+        rows = np.ascontiguousarray(disks.reshape(-1, 5))
+        gaps, closing = np.empty(len(rows)), np.empty(len(rows))
+        kernels.corridor_disks(rows, 0.0, abs(float(speed_mps)), *corridor.arc(), float(corridor.lead_m),
+                               float(corridor.half_width_m), float(corridor.outer_extra_m), float(corridor.length_m),
+                               gaps, closing)
+        return gaps.reshape(disks.shape[:2]), closing.reshape(disks.shape[:2])
+
+    def _reachable(self, gaps: np.ndarray, grown_gaps: np.ndarray, times: np.ndarray, speed_mps: float,
+                   direction: int) -> np.ndarray:
+        """Which corridor points can be met: the vehicle's front, from its speed at full acceleration up to its
+        top speed, could reach the point's gap no later than `reaction_time_s` after the obstacle's grown disk
+        has left the corridor for good (its first predicted time out after its last one in). An obstacle whose
+        grown disk is still in the corridor at the last predicted time has not left: all its points count."""
+        veh = self.vehicle
+        top = veh.max_speed_mps if direction > 0 else veh.max_reverse_speed_mps
+        arrival = earliest_arrival_s(np.nan_to_num(gaps, nan=0.0), abs(float(speed_mps)), veh.max_accel_mps2, top)
+        inside = ~np.isnan(grown_gaps)
+        clear_s = np.full(len(gaps), np.inf)
+        for i in range(len(gaps)):
+            hit = np.flatnonzero(inside[i])
+            if hit.size and hit[-1] + 1 < len(times):
+                clear_s[i] = times[hit[-1] + 1]
+            elif not hit.size:
+                clear_s[i] = times[0]
+        return arrival <= clear_s[:, None] + self.params.reaction_time_s
+
+
+def earliest_arrival_s(gap_m: np.ndarray, speed_mps: float, accel_mps2: float, top_mps: float) -> np.ndarray:
+    """The least time to cover gap_m from speed_mps at accel_mps2 up to top_mps (a speed already above it held)."""
+    top = max(top_mps, speed_mps, 1e-3)
+    t_top = (top - speed_mps) / accel_mps2
+    d_top = (speed_mps + top) / 2.0 * t_top
+    accelerating = (np.sqrt(speed_mps * speed_mps + 2.0 * accel_mps2 * np.minimum(gap_m, d_top)) - speed_mps) / accel_mps2
+    return np.where(gap_m <= d_top, accelerating, t_top + (gap_m - d_top) / top)
 
 
 def cv_prediction_of(ob: Obstacle, horizons_s: np.ndarray, sigma_cv: np.ndarray) -> Prediction:
