@@ -8,18 +8,26 @@ from __future__ import annotations
 
 import logging
 import sys
+import threading
 
 import structlog
 
 _configured = False
 
 
+_write_lock = threading.Lock()
+
+
 class _StderrLogger:
     """One JSON line per event on whatever `sys.stderr` is when it is written (a logger made while a test
-    captured stderr keeps working after the capture ends)."""
+    captured stderr keeps working after the capture ends). The line and its newline go out in one write,
+    under a lock: print() writes them separately, and two threads logging at once left two events on one
+    line (a log reader then failed on it)."""
 
     def msg(self, message: str) -> None:
-        print(message, file=sys.stderr, flush=True)
+        with _write_lock:
+            sys.stderr.write(message + "\n")
+            sys.stderr.flush()
 
     debug = info = warning = warn = error = critical = exception = fatal = log = msg
 

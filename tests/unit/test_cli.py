@@ -49,3 +49,24 @@ def test_committed_wire_docs_match_the_code(tmp_path):
     assert cli.main(["schemas", "--out", str(tmp_path)]) == 0
     fresh = {p.name: p.read_text() for p in tmp_path.iterdir()}
     assert {p.name: p.read_text() for p in committed.iterdir()} == fresh
+
+
+def test_log_lines_from_many_threads_never_share_a_line(capsys):
+    import json
+    import threading
+
+    from common import logs
+
+    log = logs.get("t")
+
+    def spam(i: int) -> None:
+        for k in range(200):
+            log.error("tick", thread=i, k=k)  # error: whatever level the test process was configured at
+
+    threads = [threading.Thread(target=spam, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    lines = [line for line in capsys.readouterr().err.splitlines() if line.startswith("{")]
+    assert len(lines) == 800 and all(json.loads(line)["event"] == "tick" for line in lines)
