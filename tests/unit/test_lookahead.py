@@ -8,6 +8,7 @@ import pytest
 from services.local_planner.core.inputs import path_from_lists
 from services.local_planner.core.lookahead import _eligible, lookahead_distance, lookahead_goal
 from services.local_planner.core.path import prepare_path
+from tests import factories as F
 
 HALF = 3 * math.pi / 4  # +-135 deg
 
@@ -108,3 +109,19 @@ def test_short_segment_goal_is_its_last_waypoint():
     pp = make([0.0, 1.0, 2.0], [0.0, 0.0, 0.0], np.ones(3))
     g = lookahead_goal(pp, pp.path.v_max, 0, 0.0, 0.0, 0.0, 5.0, HALF)
     assert (g.x, g.y, g.index) == (2.0, 0.0, 2)
+
+
+def test_on_the_last_segment_the_rollouts_stop_short_of_a_wall_behind_the_goal():
+    """A goal backed up to a wall: with the lookahead floored at lookahead_min_m (2 m for the parking robot),
+    every rollout from 1 m short of the goal would reach into the wall; capped at the route's end plus the stop
+    margin the robot still has feasible candidates and drives on (docs/paper-readings.md, Stage 2)."""
+    from services.local_planner.core import Planner, PlannerState
+
+    p = F.params("parking_robot", "precision_arrival")
+    assert p.context.lookahead_min_m >= 2.0
+    path = F.straight_path(10.0)
+    front = p.vehicle.front_m
+    wall_x = 10.0 + front + p.context.stop_margin_m + 0.1  # just beyond where the stopped front may be
+    tile = F.paint_rect(F.empty_tile(res=0.05, cx=9.0), wall_x, -3.0, wall_x + 1.0, 3.0)
+    out, _ = Planner(p, warm=False).step(PlannerState(), F.inputs(F.state(9.0, 0.0, 0.0, 0.3), path, tile))
+    assert out.trajectory.reason != "no_feasible_trajectory" and out.trajectory.source == "optimizer"

@@ -31,12 +31,7 @@ from common.scenario import load_scenario
 SEED = 0
 # The rows must paint this share of the field inside the headland (the headland itself is turning ground).
 INSIDE_HEADLAND_COVERED = 0.95
-KNOWN_FAILURES = {
-    "eval_parking_garage": "the local planner stops 1.45 m short of the bay's goal (no_feasible_trajectory): on the "
-                           "path's last segment its lookahead is not capped at the path's end (only at a cusp), so "
-                           "every rollout runs lookahead_min_m = 2.0 m and its tail reaches the back wall 0.5 m "
-                           "behind the parked robot's bumper",
-}
+KNOWN_FAILURES: dict[str, str] = {}  # scenario -> why its run fails today (none now)
 
 
 def known(name: str):

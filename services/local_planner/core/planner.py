@@ -416,8 +416,9 @@ class Planner:
                    travel: float, blockage: Blockage | None) -> tuple[float, LookaheadGoal]:
         """Stage 2: lookahead distance and goal node (on the curvature-updated limits, V-A).
 
-        Capped by what the tile can show, by the cusp the active segment ends in and by a blockage of the
-        route: no rollout is planned past the point the vehicle must stop at (the stop margin short of it)."""
+        Capped by what the tile can show, by the cusp the active segment ends in (on the last segment: the
+        route's end plus the stop margin) and by a blockage of the route: no rollout is planned past the point
+        the vehicle must stop at (the stop margin short of it)."""
         ctx = self.params.context
         L = lookahead_distance(s.v, ctx.t_predict_s, ctx.lookahead_factor, ctx.lookahead_min_m, ctx.lookahead_max_m)
         fp = self.footprint(tile.resolution_m)
@@ -426,6 +427,12 @@ class Planner:
             # Never past a cusp: beyond it the route goes the other way, and a goal and rollouts reaching for
             # it cut a short arc before the cusp as a chord (docs/paper-readings.md, XII-D).
             reach = min(reach, arc_to_segment_end(pp, ptr, s.x, s.y))
+        else:
+            # Nor much past the route's end: the vehicle stops there, and a lookahead_min_m rollout from a goal
+            # backed up to a wall (a bay, a dock) reaches into the wall, which makes every candidate infeasible
+            # short of the goal. The stop margin beyond the end keeps the approach's speed and completion as
+            # they were (docs/paper-readings.md, Stage 2).
+            reach = min(reach, arc_to_segment_end(pp, ptr, s.x, s.y) + ctx.stop_margin_m)
         if blockage is not None:
             reach = min(reach, blockage.distance_m - ctx.stop_margin_m)
         # At least one cell: a vehicle at the tile's rim (or at its stop) still gets a (short) rollout.
