@@ -359,9 +359,10 @@ class Deployment:
         args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
         # The recorder reads one profile and one mission off its scenario, which a fleet scenario does not have
         # (each vehicle's are in its view): until it reads the views, it records a fleet run without it.
-        if self.scenario is not None and not (self.scenario.fleet and proc.service_name == "recorder"):
+        recorder = proc.module_name == "services.recorder"  # whatever service name it answers to
+        if self.scenario is not None and not (self.scenario.fleet and recorder):
             args += ["--scenario", self.scenario.source]
-        if proc.service_name == "recorder":
+        if recorder:
             out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")
             self.recordings[name or proc.name] = out
             if on is not None and len(self.recordings) == 1:
