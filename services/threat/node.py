@@ -112,6 +112,10 @@ class ThreatNode:
         # The tile is the expensive part: built outside the lock, so a perception callback is never held up.
         sdf = sdf_tile_msg(self.stamp_sdf.header(stamp), self.model, mstate, state, obstacles, obstacles_seq)
         with self._lock:
+            # The perception held now, with the model state it was observed into: one may have arrived while
+            # the tile was built, and an assessment of the old obstacles from the newer tracks would name inputs
+            # that never went together (replay folds the recorded perception up to the seq it names).
+            obstacles, obstacles_seq = self.obstacles, self.obstacles_seq
             result, sent = self._assess(state, obstacles, stamp)
             if not sent:
                 self._heartbeat(stamp)
