@@ -31,7 +31,7 @@ from services.mission_manager.core.reservations import Footprint
 from services.mission_manager.node import scenario_mission
 from services.mission_manager.right_of_way import FleetRightOfWay
 from services.threat import registry as threats
-from services.vehicle_sim.fleet import step_nodes
+from services.vehicle_sim.node import step_nodes
 
 ENDED = (COMPLETED, FAILED)
 

@@ -1,6 +1,6 @@
 """The vehicles of a fleet in one simulated world: each one's true footprint in the others' truth and perception.
 
-After every plant has advanced to the same time, `see_each_other` tells each
+After every plant has advanced to the same time, `node.see_each_other` tells each
 simulator where the others truly are (`OtherVehicle`): the exact footprint
 rectangle for contact (a touch counts as a collision for both: the gap between
 two convex polygons is symmetric) and, for perception, the rectangle covered
@@ -18,16 +18,13 @@ On a real fleet the same obstacles come from the other vehicles' shared
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
 from common.vehicle import VehicleProfile
 from services.vehicle_sim import collision
 
-if TYPE_CHECKING:
-    from services.vehicle_sim.core import VehicleSim
-    from services.vehicle_sim.node import SimNode, SimStep
 
 
 class OtherVehicle(NamedTuple):
@@ -57,26 +54,3 @@ def vehicle_gap(a_ccw: np.ndarray, b_ccw: np.ndarray) -> float:
     if gap <= 0.0 or collision.inside_polygon(a_ccw[0], b_ccw):
         return 0.0
     return gap
-
-
-def as_other(vehicle: str, sim: VehicleSim) -> OtherVehicle:
-    s = sim.state
-    return OtherVehicle(id=vehicle, footprint=sim.footprint(), disks=footprint_disks(sim.profile, s.x, s.y, s.psi),
-                        vx=s.v * math.cos(s.psi), vy=s.v * math.sin(s.psi))
-
-
-def see_each_other(sims: Sequence[tuple[str, VehicleSim]], now_s: float) -> None:
-    """Give every simulator the others as they truly are at now_s (every plant already advanced to it)."""
-    everyone = [as_other(v, sim) for v, sim in sims]
-    for i, (_, sim) in enumerate(sims):
-        sim.see_fleet(everyone[:i] + everyone[i + 1:], now_s)
-
-
-def step_nodes(nodes: Sequence[SimNode], tick: int, dt_s: float, ids: Sequence[str] | None = None) -> list[SimStep]:
-    """One step of a fleet's simulator nodes on one clock: every plant, then the truth, then each one's messages.
-    `ids`: the vehicles' fleet ids (default: each node's vehicle), which name their disks in the others' perception."""
-    now_s = tick * dt_s
-    for node in nodes:
-        node.sim.advance(dt_s, now_s)
-    see_each_other([(v, node.sim) for v, node in zip(ids or [n.vehicle for n in nodes], nodes)], now_s)
-    return [node.outputs(tick) for node in nodes]

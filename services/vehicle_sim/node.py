@@ -14,11 +14,13 @@ edge's seq), so a cycle already in flight when the flag rose cannot drive it.
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+import math
+from typing import Callable, NamedTuple, Sequence
 
 from common.clock import Stamper, now_ns
 from common.schemas import EmergencyBrake, GroundTruth, PerceivedObstacles, Trajectory, VehicleState
 from services.vehicle_sim.core import TrajectoryLike, Truth, VehicleSim
+from services.vehicle_sim.fleet import OtherVehicle, footprint_disks
 
 
 class SimStep(NamedTuple):
@@ -89,3 +91,29 @@ class SimNode:
             return (f"planned before the e-brake edge (EmergencyBrake seq {self.ebrake_edge_seq}, the trajectory "
                     f"saw {seen}) while the flag stands")
         return self.sim.apply_trajectory(msg, now_s)
+
+
+# --- a fleet on one clock ---------------------------------------------------------
+
+
+def as_other(vehicle: str, sim: VehicleSim) -> OtherVehicle:
+    s = sim.state
+    return OtherVehicle(id=vehicle, footprint=sim.footprint(), disks=footprint_disks(sim.profile, s.x, s.y, s.psi),
+                        vx=s.v * math.cos(s.psi), vy=s.v * math.sin(s.psi))
+
+
+def see_each_other(sims: Sequence[tuple[str, VehicleSim]], now_s: float) -> None:
+    """Give every simulator the others as they truly are at now_s (every plant already advanced to it)."""
+    everyone = [as_other(v, sim) for v, sim in sims]
+    for i, (_, sim) in enumerate(sims):
+        sim.see_fleet(everyone[:i] + everyone[i + 1:], now_s)
+
+
+def step_nodes(nodes: Sequence[SimNode], tick: int, dt_s: float, ids: Sequence[str] | None = None) -> list[SimStep]:
+    """One step of a fleet's simulator nodes on one clock: every plant, then the truth, then each one's messages.
+    `ids`: the vehicles' fleet ids (default: each node's vehicle), which name their disks in the others' perception."""
+    now_s = tick * dt_s
+    for node in nodes:
+        node.sim.advance(dt_s, now_s)
+    see_each_other([(v, node.sim) for v, node in zip(ids or [n.vehicle for n in nodes], nodes)], now_s)
+    return [node.outputs(tick) for node in nodes]

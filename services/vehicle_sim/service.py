@@ -27,7 +27,7 @@ from common.runner import common_args
 from common.scenario import load_scenario
 from common.schemas import EmergencyBrake, Trajectory
 from services.vehicle_sim.core import SimParams, VehicleSim
-from services.vehicle_sim.fleet import step_nodes
+from services.vehicle_sim.node import step_nodes
 from services.vehicle_sim.node import SimNode
 
 NAME = "vehicle_sim"

@@ -11,7 +11,8 @@ from common.schemas import Header, Trajectory
 from common.vehicle import load_vehicle
 from services.vehicle_sim import collision
 from services.vehicle_sim.core import VehicleSim
-from services.vehicle_sim.fleet import footprint_disks, step_nodes, vehicle_gap
+from services.vehicle_sim.fleet import footprint_disks, vehicle_gap
+from services.vehicle_sim.node import step_nodes
 from services.vehicle_sim.node import SimNode
 
 DT = 0.02
