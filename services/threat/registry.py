@@ -12,13 +12,12 @@ rebuild (docs/threat-models.md).
 
 from __future__ import annotations
 
-import threading
-from importlib.metadata import entry_points
 from typing import Any
 
 import msgspec
 
 from common.config import ConfigError
+from common.plugins import EntryPoints
 from common.scenario import Scenario
 from common.schemas import ThreatConfig
 from common.vehicle import VehicleProfile
@@ -29,50 +28,29 @@ from services.threat.core.params import ThreatParams, TileSpec
 GROUP = "steerstack.threats"
 DEFAULT = "baseline"
 
-_lock = threading.Lock()
-_found: dict[str, Any] | None = None
-_broken: dict[str, str] = {}  # entry points that failed to load, with why
-
 
 class UnknownThreat(ConfigError):
     pass
 
 
+def _check(obj: Any, value: str) -> str:
+    return "" if callable(getattr(obj, "build", None)) else f"{value} has no build(static, vehicle, spec, params, model_params)"
+
+
+_registry = EntryPoints(GROUP, _check, UnknownThreat, "threat implementation")
+
+
 def implementations() -> dict[str, Any]:
     """name -> implementation module, every registered one that loads."""
-    global _found
-    with _lock:
-        if _found is None:
-            _broken.clear()
-            found = {}
-            for ep in entry_points(group=GROUP):
-                try:
-                    obj = ep.load()
-                except Exception as exc:  # a broken plugin must not take the shipped implementations down
-                    _broken[ep.name] = f"{type(exc).__name__}: {exc}"
-                    continue
-                if not callable(getattr(obj, "build", None)):
-                    _broken[ep.name] = f"{ep.value} has no build(static, vehicle, spec, params, model_params)"
-                    continue
-                found[ep.name] = obj
-            _found = found
-        return _found
+    return _registry.all()
 
 
 def get(name: str) -> Any:
-    known = implementations()
-    if name in known:
-        return known[name]
-    if name in _broken:
-        raise UnknownThreat(f"threat implementation {name!r} is registered but failed to load: {_broken[name]}")
-    listed = ", ".join(sorted(known)) or f"none (no entry points in {GROUP!r}; is the package installed?)"
-    raise UnknownThreat(f"unknown threat implementation {name!r}; known: {listed}")
+    return _registry.get(name)
 
 
 def refresh() -> None:
-    global _found
-    with _lock:
-        _found = None
+    _registry.refresh()
 
 
 def model_params(impl: Any, raw: dict[str, Any]) -> Any:
