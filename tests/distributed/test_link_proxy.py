@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import socket
 import threading
+import time
 
 import pytest
 
@@ -54,12 +55,17 @@ def roundtrip(sock: socket.socket, payload: bytes) -> bytes:
 
 def test_bytes_pass_in_order_with_delay_and_stalls_and_are_counted(proxy):
     proxy.set(delay_s=0.05, loss=0.5, stall_s=0.05)
+    sent = 0
     with socket.create_connection(proxy.address, timeout=10) as s:
         for i in range(20):
             payload = f"frame {i} ".encode() * 100
             assert roundtrip(s, payload) == payload
-    stats = proxy.stats()
-    assert stats["up"]["bytes"] == stats["down"]["bytes"] > 0
+            sent += len(payload)
+    # The proxy counts a chunk once it is sent, so the echo's last chunk can reach us a moment before its count.
+    deadline = time.monotonic() + 5.0
+    while (stats := proxy.stats())["up"]["bytes"] != stats["down"]["bytes"] and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert stats["up"]["bytes"] == stats["down"]["bytes"] == sent
     assert stats["up"]["stalls"] > 0
 
 
