@@ -14,6 +14,7 @@ import pytest
 
 from common import keys
 from recording.readback import read_messages, summary
+from services.local_planner.node import StalenessLimits
 from tests.distributed.faults import (
     DRIVING_MPS,
     STOPS_VEHICLE,
@@ -28,6 +29,8 @@ from tests.distributed.site import mission, speed, vehicle_tokens
 pytestmark = [pytest.mark.distributed, pytest.mark.timeout(420)]
 
 CUT_S = 10.0
+# The local planner's command age limit: a cut longer than it stops the vehicle (stale_command).
+COMMAND_TIMEOUT_S = StalenessLimits().command_timeout_s
 LOOP = {"vehicle_sim", "threat", "local_planner"}
 # What the vehicle's safety loop publishes: its recording must hold every one of them, cut or not.
 LOOP_KEYS = [t.for_vehicle("amr1") for t in (keys.STATE, keys.SDF, keys.TRAJECTORY, keys.PLANNER_STATUS)]
@@ -40,6 +43,10 @@ def no_gap(mcap: str) -> dict[str, int]:
     missing = {k: k not in topics for k in LOOP_KEYS}
     assert not any(missing.values()), f"keys never recorded: {[k for k, m in missing.items() if m]}"
     return {k: topics[k].dropped or 0 for k in LOOP_KEYS}
+
+
+def status_reason(snap: dict) -> str:
+    return snap["latest"].get("status", {}).get("reason", "")
 
 
 def settled(site) -> dict:
@@ -59,15 +66,20 @@ def test_a_cut_link_leaves_the_vehicle_on_its_route_and_the_edge_sees_it_go(netn
     site.proxy.send("cut")
     t_cut = time.monotonic()
     edge_lost_vehicle_after = None
-    vehicle_loop_up, drove_late_in_cut = True, False
+    vehicle_loop_up, drove_past_the_lease, stale_command_stop = True, False, None
     while time.monotonic() - t_cut < CUT_S:
         edge, veh = site.poll("edge"), site.poll("vehicle")
+        t = time.monotonic() - t_cut
         if edge_lost_vehicle_after is None and not vehicle_tokens(edge):
-            edge_lost_vehicle_after = time.monotonic() - t_cut
+            edge_lost_vehicle_after = t
         vehicle_loop_up &= vehicle_tokens(veh) == LOOP
-        # Past the edge's lease and any mission timeout: still driving the route it had.
-        if time.monotonic() - t_cut > CUT_S / 2 and speed(veh) > DRIVING_MPS:
-            drove_late_in_cut = True
+        # Past the edge's 1 s lease, before the mission's commands are older than the planner's limit: still
+        # driving the route it had, on its own safety loop.
+        if 1.5 < t < COMMAND_TIMEOUT_S - 0.5 and speed(veh) > DRIVING_MPS:
+            drove_past_the_lease = True
+        # Then the commands are stale: the planner stops the vehicle, keeping its route.
+        if stale_command_stop is None and status_reason(veh) == "stale_command":
+            stale_command_stop = t
         time.sleep(0.2)
     during = site.poll("vehicle")["counts"]["status"] - before
     site.proxy.send("heal")
@@ -78,13 +90,18 @@ def test_a_cut_link_leaves_the_vehicle_on_its_route_and_the_edge_sees_it_go(netn
     assert edge_lost_vehicle_after is not None, "the edge never saw the vehicle's liveliness drop"
     assert vehicle_loop_up, "a safety-loop service dropped off the vehicle's own router during the cut"
     assert during > 0, "the local planner stopped cycling during the cut"
-    assert drove_late_in_cut, "the vehicle did not keep driving its route through the cut"
+    assert drove_past_the_lease, "the vehicle did not keep driving its route once the edge was gone"
+    assert stale_command_stop is not None, "the vehicle did not stop once the mission's commands went stale"
+    assert site.wait_for("vehicle", lambda s: status_reason(s) != "stale_command" and speed(s) > DRIVING_MPS
+                         or mission(s).get("state") in ("COMPLETED", "FAILED"), 60.0), \
+        "the vehicle did not drive on (or end by policy) once fresh commands came after the heal"
     assert relinked is not None, "the edge did not see the vehicle again after the heal"
     verdict = settled(site)
     if verdict["state"] == "FAILED":  # failed by policy: the vehicle hears it and stops
         assert site.wait_for("vehicle", lambda s: mission(s).get("state") == "FAILED"
                              and speed(s) < STOPPED_MPS, 30.0), "the vehicle did not stop on the failed mission"
-    print(f"\ncut {CUT_S:g} s: edge lost the vehicle after {edge_lost_vehicle_after:.2f} s, re-linked "
+    print(f"\ncut {CUT_S:g} s: edge lost the vehicle after {edge_lost_vehicle_after:.2f} s, the vehicle stopped "
+          f"on stale commands after {stale_command_stop:.2f} s, re-linked "
           f"{relinked_after:.2f} s after the heal; mission after: {verdict['state']} {verdict.get('reason', '')}")
     recorded = site.stop("vehicle")["recordings"]["vehicle_recorder"]
     assert no_gap(recorded) == {k: 0 for k in LOOP_KEYS}
