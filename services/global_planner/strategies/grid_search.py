@@ -55,27 +55,6 @@ def rows_free(free, west_x, north_y, res, px, py):  # pragma: no cover - compile
 
 
 @numba.njit(cache=True, nogil=True)
-def rows_worst(cost, west_x, north_y, res, px, py):  # pragma: no cover - compiled
-    """Per row of the (k, m) point arrays: the largest `cost` cell under its points (inf off the raster)."""
-    rows, cols = cost.shape
-    k, m = px.shape
-    out = np.zeros(k)
-    for i in range(k):
-        for j in range(m):
-            c = np.floor((px[i, j] - west_x) / res)
-            r = np.floor((north_y - py[i, j]) / res)
-            if r < 0 or r >= rows or c < 0 or c >= cols:
-                out[i] = np.inf
-                break
-            v = cost[int(r), int(c)]
-            if v > out[i]:
-                out[i] = v
-                if v == np.inf:
-                    break
-    return out
-
-
-@numba.njit(cache=True, nogil=True)
 def rows_worst_at(cost, west_x, north_y, res, x, y, dx, dy):  # pragma: no cover - compiled
     """rows_worst of the points (x + dx, y + dy): one node's primitives without building the arrays."""
     rows, cols = cost.shape
@@ -96,6 +75,12 @@ def rows_worst_at(cost, west_x, north_y, res, x, y, dx, dy):  # pragma: no cover
     return out
 
 
+def rows_worst(cost, west_x, north_y, res, px, py):
+    """Per row of the (k, m) point arrays: the largest `cost` cell under its points (inf off the raster).
+    rows_worst_at with the points as offsets from 0 (0.0 + p and n - 0.0 - p are p and n - p exactly)."""
+    return rows_worst_at(cost, west_x, north_y, res, 0.0, 0.0, px, py)
+
+
 def warm_up() -> None:
     """Compile (or load from the disk cache) every kernel at start, so no plan pays for it."""
     free = np.ones((3, 3), dtype=np.bool_)
@@ -103,5 +88,4 @@ def warm_up() -> None:
     cost_to_go(np.ones((3, 3)), 1, 1, 1.0)
     rows_free(free, -1.5, 1.5, 1.0, pts, pts)
     cost = np.zeros((3, 3))
-    rows_worst(cost, -1.5, 1.5, 1.0, pts, pts)
     rows_worst_at(cost, -1.5, 1.5, 1.0, 0.0, 0.0, pts, pts)
