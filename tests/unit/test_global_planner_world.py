@@ -1,9 +1,6 @@
 """Strategies see the world: the raster, the vehicle, the avoided regions; setups once per world;
 strategies found through the `steerstack.strategies` entry-point group, a third party's too."""
 
-import sys
-import textwrap
-
 import pytest
 
 from common.scenario import Circle, World
@@ -13,6 +10,7 @@ from services.global_planner.core import plan
 from services.global_planner.node import GlobalPlannerNode
 from services.global_planner.strategies import registry
 from services.global_planner.world_view import PlannerWorld
+from tests.plugins import installed
 
 PLUGIN = '''
 """A third-party strategy: a straight line, recording what it saw."""
@@ -41,16 +39,9 @@ def plan(inp):
 @pytest.fixture
 def third_party(tmp_path, monkeypatch):
     """An installed distribution (a .dist-info on sys.path) registering `straight_line`."""
-    (tmp_path / "thirdparty_strategy.py").write_text(textwrap.dedent(PLUGIN))
-    info = tmp_path / "thirdparty_strategy-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: thirdparty-strategy\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[steerstack.strategies]\nstraight_line = thirdparty_strategy\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    registry.refresh()
-    yield sys.modules.get("thirdparty_strategy") or __import__("thirdparty_strategy")
-    registry.refresh()
-    sys.modules.pop("thirdparty_strategy", None)
+    with installed(tmp_path, monkeypatch, "thirdparty_strategy", PLUGIN,
+                   "[steerstack.strategies]\nstraight_line = thirdparty_strategy\n", registry) as module:
+        yield module
 
 
 WORLD = World(bounds=(-2.0, -5.0, 20.0, 5.0), circles=[Circle(x=5.0, y=3.0, radius_m=0.5)])

@@ -3,8 +3,6 @@ entry-point group, run in the lockstep evaluator unchanged; a recorded ThreatCon
 
 from __future__ import annotations
 
-import sys
-import textwrap
 
 import msgspec
 import numpy as np
@@ -18,6 +16,7 @@ from common.schemas import Header, Obstacle, VehicleState
 from services.threat import registry
 from services.threat.core import ThreatParams
 from services.threat.node import ThreatNode
+from tests.plugins import installed
 
 PLUGIN = '''
 """A third party's threat: the baseline's decisions, every tile a little more cautious (a test plugin)."""
@@ -47,18 +46,11 @@ def build(static, vehicle, spec, params, model_params):
 
 @pytest.fixture
 def third_party(tmp_path, monkeypatch):
-    """An installed distribution (a .dist-info on sys.path) registering `cautious`."""
-    (tmp_path / "thirdparty_threat.py").write_text(textwrap.dedent(PLUGIN))
-    info = tmp_path / "thirdparty_threat-0.1.dist-info"
-    info.mkdir()
-    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: thirdparty-threat\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[steerstack.threats]\ncautious = thirdparty_threat\n"
-                                           "broken = thirdparty_threat_missing\n")
-    monkeypatch.syspath_prepend(str(tmp_path))
-    registry.refresh()
-    yield sys.modules.get("thirdparty_threat") or __import__("thirdparty_threat")
-    registry.refresh()
-    sys.modules.pop("thirdparty_threat", None)
+    """An installed distribution (a .dist-info on sys.path) registering `cautious`, and a broken `broken`."""
+    with installed(tmp_path, monkeypatch, "thirdparty_threat", PLUGIN,
+                   "[steerstack.threats]\ncautious = thirdparty_threat\nbroken = thirdparty_threat_missing\n",
+                   registry) as module:
+        yield module
 
 
 def test_the_shipped_baseline_registers_through_the_entry_point_group():
