@@ -17,6 +17,7 @@ from common.clock import Stamper, now_ns
 from common.schemas import GlobalPath, PlanReply, PlanRequest
 from common.vehicle import VehicleProfile
 from services.global_planner.core import PlannerParams, RouteRevisions, plan, to_global_path
+from services.global_planner.strategies import hybrid_astar
 from services.global_planner.world_view import PlannerWorld
 
 
@@ -34,6 +35,8 @@ class GlobalPlannerNode:
         self.revisions = RouteRevisions()
         self.stamper = Stamper(vehicle, clock)
         self.latest: GlobalPath | None = None
+        if world is not None:  # the search's kernels compiled (or loaded from numba's disk cache) now, not in a plan
+            hybrid_astar.warm_up()
 
     def answer(self, req: PlanRequest) -> PlanReply:
         """Plan the request; a successful plan becomes `latest` (publish it at once)."""

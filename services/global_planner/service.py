@@ -23,7 +23,7 @@ from common.schemas import PlanReply, PlanRequest
 from common.vehicle import VehicleProfile, load_vehicle
 from services.global_planner.core import PlannerParams
 from services.global_planner.node import GlobalPlannerNode
-from services.global_planner.strategies import grid_search
+from services.global_planner.strategies import hybrid_astar
 from services.global_planner.world_view import PlannerWorld, planner_world
 
 NAME = "global_planner"
@@ -91,7 +91,7 @@ def build(bus: Bus, args: argparse.Namespace, params: PlannerParams) -> GlobalPl
     else:
         raise ConfigError("give --scenario or --vehicle-profile (the vehicle's minimum turning radius and speeds)")
     world = planner_world(scenario, params.map, params.graph)  # one world for the fleet: rasters built once
-    grid_search.warm_up()
+    hybrid_astar.warm_up()
     planners = {vid: VehiclePlanner(bus, vid, profiles[vid], params, world) for vid in args.vehicle}
     return GlobalPlannerService(bus, planners, params.republish_hz)
 

@@ -78,6 +78,9 @@ already reached are dropped by the rule the waypoints strategy uses, reached.py)
   came in is such a move), and the search starts where that ends. validate.py
   accepts such a first segment.
 
+- **The loop is compiled** (lattice_search.py): pop, duplicate cells, the lookups, the heuristic and the
+  pushes run in one numba kernel, which returns to Python for the analytic expansions and the time budget.
+
 It gives up (PlanError, the reason names it) on a start or goal inside an
 obstacle, a start it cannot leave, an unreachable goal, or the time budget /
 expansion cap spent (at both radii: both reasons).
@@ -85,7 +88,6 @@ expansion cap spent (at both radii: both reasons).
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -94,9 +96,9 @@ import numpy as np
 from common.vehicle import VehicleProfile
 from common.world import StaticMap
 from services.global_planner.footprint import footprint_clearance, outline_samples
-from services.global_planner.strategies import reeds_shepp
+from services.global_planner.strategies import grid_search, lattice_search, reeds_shepp
 from services.global_planner.strategies.base import DensePath, PlanError, PlannerParams, StrategyInput
-from services.global_planner.strategies.grid_search import cost_to_go, rows_free, rows_worst, rows_worst_at
+from services.global_planner.strategies.grid_search import cost_to_go, rows_free, rows_worst
 from services.global_planner.strategies.pieces import Piece, densify, sample_poses, total_length, wrap
 from services.global_planner.strategies.reached import first_unreached
 from services.global_planner.validate import validation_resolution
@@ -174,6 +176,12 @@ def _context(world, vehicle: VehicleProfile, params: PlannerParams, margin: floa
                    n_bins=n_bins, step=step,
                    coarse_cost=coarse_cost, coarse_cell=cell, coarse_west=static.west_x,
                    coarse_north=static.north_y, can_reverse=vehicle.max_reverse_speed_mps > 0.0)
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's disk cache) the search's kernels, once per process, before any plan."""
+    grid_search.warm_up()
+    lattice_search.warm_up()
 
 
 def check_slack(outline: np.ndarray, res: float, radius: float) -> float:
@@ -516,105 +524,68 @@ class _Leg(_Checks):
         cent_x = (rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape)
         cent_y = (rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape)
         cent_x, cent_y = np.ascontiguousarray(cent_x), np.ascontiguousarray(cent_y)
-        end_dx, end_dy = rel[:, :, 0, -1].tolist(), rel[:, :, 1, -1].tolist()  # python floats: a faster loop
         bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
-        proximity, st = c.proximity, c.static
-        near_cost = p.clearance_cost * step
-        h_grid, h_rows, h_cols = self.h_grid, self.h_grid.shape[0], self.h_grid.shape[1]
-        gx, gy, hc, hw, hn_ = self.goal[0], self.goal[1], c.coarse_cell, c.coarse_west, c.coarse_north
-
-        gpsi, radius = self.goal[2], c.radius
-        cg, sg = math.cos(gpsi), math.sin(gpsi)
-
-        def h(px, py, ptheta):
-            row = min(max(int((hn_ - py) // hc), 0), h_rows - 1)
-            col = min(max(int((px - hw) // hc), 0), h_cols - 1)
-            grid = h_grid[row, col]
-            if grid > _RS_HEURISTIC_RADII * radius:
-                return max(grid, math.hypot(gx - px, gy - py))
-            # Near the goal the heading matters: the obstacle-free Reeds-Shepp length (a turnaround costs).
-            dx, dy = (px - gx) / radius, (py - gy) / radius  # the node seen from the goal, mirrored below
-            cn, sn = math.cos(ptheta), math.sin(ptheta)
-            lx, ly = -(cn * dx + sn * dy), -(-sn * dx + cn * dy)
-            ws = reeds_shepp.words(lx, ly, math.atan2(sg * cn - cg * sn, cg * cn + sg * sn))
-            rs_len = ws[0].length * radius if ws else 0.0
-            return max(grid, rs_len)
-
+        st = c.static
         # Searching backward in time, a forward primitive is driven in reverse.
-        prim_cost = [step * (p.reverse_penalty if (d < 0) != self.backward else 1.0)
-                     + (_STEER_COST * step if curv else 0.0)
-                     for curv, d in prims]
-        real_reverse = [(d < 0) != self.backward for _, d in prims]
-        xs, ys, bins, dirs, curvs, parents = [self.start[0]], [self.start[1]], [0], [0], [0.0], [-1]
-        g_of = [0.0]
-        cell = c.coarse_cell
-        best: dict[tuple[int, int, int], float] = {}
-        closed: set[tuple[int, int, int]] = set()
-        heap = [(0.0, 0, 0)]
-        counter = 1
-        expanded = 0
-        while heap:
-            _, _, node = heapq.heappop(heap)
-            x, y, b = xs[node], ys[node], bins[node]
-            key = (int(math.floor(x / cell)), int(math.floor(y / cell)), b)
-            if key in closed:
-                continue
-            closed.add(key)
-            expanded += 1
-            if expanded % 64 == 0 and self._out_of_time():
-                self._give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
-            if expanded > self.cap:
-                what = "max_expansions" if self.cap == p.max_expansions else "half of max_expansions"
-                self._give_up(expanded, f"{what}={p.max_expansions} reached")
-            hx = h(x, y, float(thetas[b]))
-            interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
-            if expanded % interval == 0:
-                tail = self._analytic((x, y, float(thetas[b])))
+        real_reverse = np.array([(d < 0) != self.backward for _, d in prims])
+        prim_cost = np.array([step * (p.reverse_penalty if reverse else 1.0) + (_STEER_COST * step if curv else 0.0)
+                              for (curv, _), reverse in zip(prims, real_reverse)])
+        sc = np.empty(lattice_search.N_SCALARS)
+        sc[lattice_search.F_NEAR_COST] = p.clearance_cost * step
+        sc[lattice_search.F_TURN_PENALTY] = p.direction_change_penalty_m
+        sc[lattice_search.F_STEER_STEP] = _STEER_COST * step
+        sc[lattice_search.F_REVERSE_EXTRA] = p.reverse_penalty - 1.0
+        sc[lattice_search.F_H_WEIGHT] = _H_WEIGHT
+        sc[lattice_search.F_RS_REACH] = _RS_HEURISTIC_RADII * c.radius
+        # A word is never shorter than the straight line to the goal: beyond this no attempt can succeed.
+        sc[lattice_search.F_ANALYTIC_REACH] = _ANALYTIC_MAX_RADII * c.radius + 1e-6
+        sc[lattice_search.F_ANALYTIC_SPACING] = _ANALYTIC_SPACING * step
+        sc[lattice_search.F_ANALYTIC_MAX_INTERVAL] = _ANALYTIC_MAX_INTERVAL
+        sc[lattice_search.F_GOAL_X], sc[lattice_search.F_GOAL_Y] = self.goal[0], self.goal[1]
+        sc[lattice_search.F_GOAL_COS], sc[lattice_search.F_GOAL_SIN] = math.cos(self.goal[2]), math.sin(self.goal[2])
+        sc[lattice_search.F_RADIUS] = c.radius
+        sc[lattice_search.F_KEY_CELL] = c.coarse_cell
+        sc[lattice_search.F_H_CELL], sc[lattice_search.F_H_WEST] = c.coarse_cell, c.coarse_west
+        sc[lattice_search.F_H_NORTH] = c.coarse_north
+        sc[lattice_search.F_WEST], sc[lattice_search.F_NORTH], sc[lattice_search.F_RES] = \
+            st.west_x, st.north_y, st.resolution_m
+        theta_list = thetas.tolist()
+        cos_t = np.array([math.cos(t) for t in theta_list])  # the heuristic's headings, as math.cos gives them
+        sin_t = np.array([math.sin(t) for t in theta_list])
+        search = lattice_search.Search(n_nodes=1 + len(prims) * (self.cap + 1), cap=self.cap)
+        search.start(self.start[0], self.start[1], 0)
+        args = (sc, c.proximity, cent_x, cent_y, np.ascontiguousarray(rel[:, :, 0]),
+                np.ascontiguousarray(rel[:, :, 1]), np.ascontiguousarray(self.avoid),
+                np.ascontiguousarray(rel[:, :, 0, -1]), np.ascontiguousarray(rel[:, :, 1, -1]),
+                np.array(bin_step, dtype=np.int64), np.array([curv for curv, _ in prims]),
+                np.array([d for _, d in prims], dtype=np.int64), prim_cost, real_reverse, cos_t, sin_t,
+                np.ascontiguousarray(self.h_grid), self.cap, self.inp.clock is not None)
+        while True:
+            code = search.run(*args)
+            if code == lattice_search.ANALYTIC:
+                node = search.node
+                tail = self._analytic((float(search.xs[node]), float(search.ys[node]),
+                                       float(thetas[search.bins[node]])))
                 if tail is not None:
-                    self.stats["expanded_nodes"] += expanded
-                    return self._chain(node, xs, ys, bins, dirs, curvs, parents, thetas) + tail
-            near = rows_worst_at(proximity, st.west_x, st.north_y, st.resolution_m, x, y, cent_x[b], cent_y[b])
-            ok = near < math.inf
-            if len(self.avoid):
-                ok &= self._axle_clear(x + rel[b, :, 0], y + rel[b, :, 1]).all(axis=1)
-            for j in np.flatnonzero(ok).tolist():
-                curv, d = prims[j]
-                nx, ny = x + end_dx[b][j], y + end_dy[b][j]
-                nb = (b + bin_step[j]) % n_bins
-                nkey = (int(math.floor(nx / cell)), int(math.floor(ny / cell)), nb)
-                if nkey in closed:
-                    continue
-                g = g_of[node] + prim_cost[j] + near_cost * near[j]
-                if dirs[node] != 0 and dirs[node] != d:
-                    g += p.direction_change_penalty_m
-                if curvs[node] != curv and dirs[node] != 0:
-                    g += _STEER_COST * step
-                if g >= best.get(nkey, math.inf):
-                    continue
-                hn = h(nx, ny, float(thetas[nb]))
-                if hn == math.inf:
-                    continue
-                f = g + _H_WEIGHT * hn
-                if real_reverse[j]:
-                    # Reversing on: all the way costs reverse_penalty per metre, else a cusp and forward.
-                    f += min(hn * (p.reverse_penalty - 1.0), p.direction_change_penalty_m)
-                best[nkey] = g
-                xs.append(nx)
-                ys.append(ny)
-                bins.append(nb)
-                dirs.append(d)
-                curvs.append(curv)
-                parents.append(node)
-                g_of.append(g)
-                heapq.heappush(heap, (f, counter, len(xs) - 1))
-                counter += 1
-        self._give_up(expanded, "every pose reachable from the start was searched", unreachable=True)
+                    self.stats["expanded_nodes"] += search.expanded
+                    self.stats["analytic_attempts"] += int(search.state[lattice_search.S_SKIPPED])
+                    return self._chain(search, node, prims, thetas) + tail
+            elif code == lattice_search.TIME:
+                if self._out_of_time():
+                    self._give_up(search, f"the time budget ({p.time_budget_s:g} s) ran out")
+            elif code == lattice_search.CAP:
+                what = "max_expansions" if self.cap == p.max_expansions else "half of max_expansions"
+                self._give_up(search, f"{what}={p.max_expansions} reached")
+            else:
+                self._give_up(search, "every pose reachable from the start was searched", unreachable=True)
 
     def _out_of_time(self) -> bool:
         return self.inp.clock is not None and self.inp.clock() > self.deadline
 
-    def _give_up(self, expanded: int, why: str, unreachable: bool = False):
+    def _give_up(self, search: lattice_search.Search, why: str, unreachable: bool = False):
+        expanded = search.expanded
         self.stats["expanded_nodes"] += expanded
+        self.stats["analytic_attempts"] += int(search.state[lattice_search.S_SKIPPED])
         g = self.real_goal
         what = "is unreachable" if unreachable else "was not reached"
         err = PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}, psi {g[2]:.2f}) {what}: {why} "
@@ -637,11 +608,13 @@ class _Leg(_Checks):
                 best, best_cost = pieces, cost
         return best
 
-    def _chain(self, node, xs, ys, bins, dirs, curvs, parents, thetas) -> list[Piece]:
+    def _chain(self, search: lattice_search.Search, node: int, prims, thetas) -> list[Piece]:
         out = []
+        parents, bins = search.parents, search.bins
         while parents[node] >= 0:
-            par = parents[node]
-            out.append(Piece(xs[par], ys[par], float(thetas[bins[par]]), self.ctx.step, curvs[node], dirs[node]))
+            par = int(parents[node])
+            out.append(Piece(float(search.xs[par]), float(search.ys[par]), float(thetas[bins[par]]), self.ctx.step,
+                             float(search.curvs[node]), int(search.dirs[node])))
             node = par
         return out[::-1]
 
