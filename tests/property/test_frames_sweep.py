@@ -1,9 +1,12 @@
-"""The sweep over a time-indexed tile (kernels.sweep_candidates_framed): each swept point read in its own frame.
+"""The sweep over a time-indexed tile (kernels.sweep_candidates over a stack of frames): each swept point read
+in its own frame.
 
 1. For random multi-frame tiles and rollouts, and a random non-decreasing frame per step, the row sweep over
-   one TileIndex per frame equals a plain per-step full sweep (the oracle's cell-by-cell c_k of each point in
-   its frame, then the hard cut and C_obs) bit for bit, at every table height, the shortcut on and off.
-2. With every step in frame 0 it is the one-frame sweep (kernels.sweep_candidates) to the bit.
+   the stack's index (one table and integral per frame) equals a plain per-step full sweep (the oracle's
+   cell-by-cell c_k of each point in its frame, then the hard cut and C_obs) bit for bit, at every table
+   height, the shortcut on and off, over the whole tile and over the window a cycle indexes
+   (`kernels.index_region`).
+2. With every step in frame 0 it is the sweep of frame 0 alone, a one-frame tile, to the bit.
 3. A planner trajectory on a multi-frame tile (obstacles moving from frame to frame) never touches a cell
    >= 1.0 of its step's frame: point j, t_j = j dt after the cycle, the tile age_s old, reads frame
    min(floor((t_j + age_s) / frame_step_s + 0.5), frames - 1) (docs/wire-rules.md, "Time-indexed tiles").
@@ -21,7 +24,7 @@ from services.local_planner.core import PlannerState, TileIn, kernels
 from tests import factories as F
 from tests import oracle_planner as oracle
 from tests.property.test_planner_properties import scenes
-from tests.property.test_sweep_rows import sweep_scenes
+from tests.property.test_sweep_rows import sweep_scenes, trig
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -71,24 +74,23 @@ def per_step_full_sweep(c, i: int) -> oracle.Sweep:
     return oracle.Sweep(costs, c_max, i_max, oracle.FEASIBLE, c_obs)
 
 
-def run_framed(c, levels: int, shortcut: bool, step_frame=None):
+def run_framed(c, levels: int, shortcut: bool, step_frame=None, region: bool = False):
+    """The sweep over the stack's whole index, or (`region`) over the window the poses reach, indexed for the
+    frames the steps read, as a cycle does."""
     stack = c["frames"]
-    n_frames, rows, cols = stack.shape
-    if levels == 1:  # bare frames as one-level tables, each with its own free-cell integral
-        row_max, sat = stack, np.empty((n_frames, rows + 1, cols + 1), np.int32)
-        for f in range(n_frames):
-            kernels.free_cell_integral(stack[f], sat[f])
+    step_frame = c["step_frame"] if step_frame is None else step_frame
+    fp = c["fp"]
+    if region:
+        index = kernels.empty_index(stack, levels)
+        kernels.index_region(stack, 0, int(step_frame.max(initial=0)) + 1, c["tx"], c["ty"], fp.reach,
+                             float(c["cx"]), float(c["cy"]), float(c["res"]), index.sat, index.row_max, index.box)
     else:
-        index = kernels.frames_index(n_frames, rows, cols, levels)
-        kernels.index_frames(stack, index, 0, n_frames)
-        row_max, sat = index
+        index = kernels.tile_index(stack, levels)
     n_c = c["tx"].shape[0]
     out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
-    fp = c["fp"]
-    kernels.sweep_candidates_framed(c["tx"], c["ty"], c["tpsi"], c["n_steps"], row_max, sat,
-                                    c["step_frame"] if step_frame is None else step_frame, float(c["cx"]),
-                                    float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut,
-                                    float(c["peak"]), *out)
+    kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index, step_frame, float(c["cx"]),
+                             float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut,
+                             float(c["peak"]), *out)
     return out
 
 
@@ -98,22 +100,24 @@ def test_framed_sweep_equals_a_per_step_full_sweep_bit_for_bit(c):
     expected = [per_step_full_sweep(c, i) for i in range(c["tx"].shape[0])]
     for levels in (1, c["fp"].levels, c["fp"].levels + 2):
         for shortcut in (False, True):
-            c_max, i_max, c_obs, status = run_framed(c, levels, shortcut)
-            for i, o in enumerate(expected):
-                assert (status[i], i_max[i], c_max[i]) == (o.status, o.i_max, o.c_max), (levels, shortcut, i)
-                if o.status == oracle.FEASIBLE:
-                    assert c_obs[i] == o.c_obs
+            for region in (False, True):
+                c_max, i_max, c_obs, status = run_framed(c, levels, shortcut, region=region)
+                for i, o in enumerate(expected):
+                    assert (status[i], i_max[i], c_max[i]) == (o.status, o.i_max, o.c_max), (levels, shortcut, i)
+                    if o.status == oracle.FEASIBLE:
+                        assert c_obs[i] == o.c_obs
 
 
 @SETTINGS
 @given(framed_scenes(), st.booleans())
 def test_every_step_in_frame_zero_is_the_one_frame_sweep(c, shortcut):
     fp = c["fp"]
-    row_max, sat = kernels.tile_index(np.ascontiguousarray(c["frames"][0]), fp.levels)
+    index = kernels.tile_index(np.ascontiguousarray(c["frames"][0]), fp.levels)
     n_c = c["tx"].shape[0]
     one = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
-    kernels.sweep_candidates(c["tx"], c["ty"], c["tpsi"], c["n_steps"], row_max, sat, float(c["cx"]), float(c["cy"]),
-                             float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), *one)
+    kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index,
+                             np.zeros(c["n_steps"], np.int64), float(c["cx"]), float(c["cy"]), float(c["res"]), fp.x,
+                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), *one)
     framed = run_framed(c, fp.levels, shortcut, np.zeros(c["n_steps"], np.int64))
     assert [a.tobytes() for a in framed] == [b.tobytes() for b in one]
 

@@ -128,17 +128,17 @@ def test_route_tracks_are_the_route_poses_shifted_sideways(route, corridor_m, sh
     s_q = np.sort(rng.uniform(-0.5, float(seg[-1]) + 0.5, int(rng.integers(1, 30))))
     offsets = np.ascontiguousarray(lateral_offsets(corridor_m, 0.1))
     cx, cy = float(pp.path.x[0]), float(pp.path.y[0])
-    tx, ty, tpsi = (np.full((s_q.size * offsets.size, 2), np.nan) for _ in range(3))
+    tx, ty, tc, ts = (np.full((s_q.size * offsets.size, 2), np.nan) for _ in range(4))
     n = route_kernels.route_tracks(s_q, seg, pp.path.x[a:b], pp.path.y[a:b], pp.psi_unwrapped[a:b], offsets,
-                                   shown_m, shown_m, cx, cy, tx, ty, tpsi)
+                                   shown_m, shown_m, cx, cy, tx, ty, tc, ts)
     x, y, psi = (np.interp(s_q, seg, v[a:b]) for v in (pp.path.x, pp.path.y, pp.psi_unwrapped))
     shown = (np.abs(x - cx) <= shown_m) & (np.abs(y - cy) <= shown_m)
     assert n == (int(np.argmin(shown)) if not shown.all() else s_q.size)
     for i in range(n):
         for j, o in enumerate(offsets.tolist()):
             r = i * offsets.size + j
-            pose = (x[i] + -math.sin(psi[i]) * o, y[i] + math.cos(psi[i]) * o, psi[i])
-            assert (tx[r, 0], ty[r, 0], tpsi[r, 0]) == pose == (tx[r, 1], ty[r, 1], tpsi[r, 1])
+            pose = (x[i] + -math.sin(psi[i]) * o, y[i] + math.cos(psi[i]) * o, math.cos(psi[i]), math.sin(psi[i]))
+            assert (tx[r, 0], ty[r, 0], tc[r, 0], ts[r, 0]) == pose == (tx[r, 1], ty[r, 1], tc[r, 1], ts[r, 1])
     assert np.isnan(tx[n * offsets.size :]).all()  # nothing written past the first pose the tile does not show
 
 
@@ -220,7 +220,8 @@ def blocked_routes(draw):
 @given(blocked_routes(), st.integers(0, 10))
 def test_blockage_search_matches_the_oracle(case, pointer):
     pp, tile, fp, corridor_m, horizon_m = case
-    index = kernels.tile_index(np.ascontiguousarray(tile.data), fp.levels)
+    # The buffers only: the search builds the window its route poses reach.
+    index = kernels.empty_index(kernels.as_stack(np.ascontiguousarray(tile.data)), fp.levels)
     x, y = float(pp.path.x[pointer]), float(pp.path.y[pointer])
     got = blockage_ahead(pp, pointer, x, y, tile, index, fp, corridor_m, horizon_m)
     a, b = int(pp.seg_start[pointer]), int(pp.seg_end[pointer]) + 1
@@ -304,7 +305,8 @@ def test_warm_up_compiles_every_type_the_cycle_passes():
     planner = Planner(F.params("golf_cart"))
     compiled = signatures()
     assert {"speed_profile", "reference_points", "route_tracks", "hold_corridor", "candidate_costs",
-            "kernels.index_tile", "kernels.sweep_candidates", "kernels.rollout_candidates"} <= set(compiled)
+            "kernels.index_region", "kernels.index_box", "kernels.sweep_candidates",
+            "kernels.rollout_candidates"} <= set(compiled)
     scenes = ((F.curved_path(30.0), F.state(1.0, 0.2, 0.1, 1.2)), (F.reverse_path(10.0), F.state(9.0, 0.0, 0.0, -0.3)))
     for path, s in scenes:
         tile = F.world_tile([(6.0, -0.5, 7.0, 0.5), (4.0, 2.0, 5.0, 3.0)], s.x, s.y)
@@ -318,7 +320,7 @@ def test_warm_up_compiles_every_type_the_cycle_passes():
 
 def signatures() -> dict[str, int]:
     """How many type signatures each kernel the planner calls has compiled (the helpers compile into them):
-    the route kernels' and stages 5-6's (kernels.py; the read-only wire tile once compiled index_tile mid-run)."""
+    the route kernels' and stages 5-6's (kernels.py; the read-only wire tile once compiled the index mid-run)."""
     out = {name: len(f.signatures) for name, f in vars(route_kernels).items()
            if hasattr(f, "signatures") and not name.startswith("_")}
     out.update({f"kernels.{name}": len(f.signatures) for name, f in vars(kernels).items()

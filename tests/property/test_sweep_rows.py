@@ -3,8 +3,9 @@
 Tiles with random blobs, gradients, NaN and 1.0 cells; tile centres anywhere; poses scattered over the tile
 and past its edges, some on exact cell lines and right angles; several bodies (down to a point) and
 resolutions. The kernel runs with the row-max table at the footprint's levels, with more, and as a bare tile
-(one level), each with the free-window shortcut on and off: status, i_max, c_max and C_obs must equal the
-oracle's bit for bit every time. Then what the cells are: every cell the body overlaps is read (a single
+(one level), each with the free-window shortcut on and off, over the whole tile's index and over that of a
+random window of it (the cells outside a window are read from the tile itself): status, i_max, c_max and C_obs
+must equal the oracle's bit for bit every time. Then what the cells are: every cell the body overlaps is read (a single
 obstacle cell collides exactly when the body overlaps it, up to a rounding margin), and never fewer than the
 paper's sample grid reads.
 """
@@ -67,37 +68,55 @@ def sweep_scenes(draw):
     return dict(tile=tile, res=res, cx=cx, cy=cy, fp=fp, tx=tx, ty=ty, tpsi=tpsi, n_steps=n_steps, peak=peak)
 
 
-def run_kernel(c, levels: int, shortcut: bool):
+def trig(tpsi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of every heading by math.cos / math.sin, as the oracle takes them."""
+    c = np.array([[math.cos(a) for a in row] for row in tpsi.tolist()]).reshape(tpsi.shape)
+    s = np.array([[math.sin(a) for a in row] for row in tpsi.tolist()]).reshape(tpsi.shape)
+    return c, s
+
+
+def run_kernel(c, levels: int, shortcut: bool, box: tuple | None = None):
+    """The sweep over the whole tile's index at `levels` (1: the bare tile as a one-level table), or over the
+    index of the window `box` (r0, c0, n_rows, n_cols) only."""
     tile = np.ascontiguousarray(c["tile"])
-    if levels == 1:  # the bare tile as a one-level table, with its own free-cell integral
-        sat = np.empty((tile.shape[0] + 1, tile.shape[1] + 1), np.int32)
-        kernels.free_cell_integral(tile, sat)
-        row_max = tile
+    if box is None:
+        index = kernels.tile_index(tile, levels)
     else:
-        row_max, sat = kernels.tile_index(tile, levels)
+        index = kernels.empty_index(kernels.as_stack(tile), levels)
+        index.box[:] = box
+        kernels.index_box(index.tiles, 0, 1, index.sat, index.row_max, index.box)
     n_c = c["tx"].shape[0]
     out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
     fp = c["fp"]
-    kernels.sweep_candidates(c["tx"], c["ty"], c["tpsi"], c["n_steps"], row_max, sat, float(c["cx"]),
-                             float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut,
-                             float(c["peak"]), *out)
+    kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index,
+                             np.zeros(c["n_steps"], np.int64), float(c["cx"]), float(c["cy"]), float(c["res"]), fp.x,
+                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), *out)
     return out
 
 
+@st.composite
+def windows(draw, rows: int, cols: int) -> tuple[int, int, int, int]:
+    """A window of a rows x cols tile: anywhere, down to one cell, or empty."""
+    r0, c0 = draw(st.integers(0, rows)), draw(st.integers(0, cols))
+    return r0, c0, draw(st.integers(0, rows - r0)), draw(st.integers(0, cols - c0))
+
+
 @SETTINGS
-@given(sweep_scenes())
-def test_row_sweep_equals_the_oracle_bit_for_bit(c):
+@given(sweep_scenes(), st.data())
+def test_row_sweep_equals_the_oracle_bit_for_bit(c, data):
     cells = c["tile"].tolist()
     fp_x, fp_y = c["fp"].x.tolist(), c["fp"].y.tolist()
     expected = [oracle.sweep(c["tx"][i].tolist(), c["ty"][i].tolist(), c["tpsi"][i].tolist(), cells, c["cx"],
                              c["cy"], c["res"], fp_x, fp_y, c["peak"]) for i in range(c["tx"].shape[0])]
+    box = data.draw(windows(*c["tile"].shape))
     for levels in (1, c["fp"].levels, c["fp"].levels + 2):
         for shortcut in (False, True):
-            c_max, i_max, c_obs, status = run_kernel(c, levels, shortcut)
-            for i, o in enumerate(expected):
-                assert (status[i], i_max[i], c_max[i]) == (o.status, o.i_max, o.c_max), (levels, shortcut, i)
-                if o.status == oracle.FEASIBLE:
-                    assert c_obs[i] == o.c_obs
+            for window in (None, box):
+                c_max, i_max, c_obs, status = run_kernel(c, levels, shortcut, window)
+                for i, o in enumerate(expected):
+                    assert (status[i], i_max[i], c_max[i]) == (o.status, o.i_max, o.c_max), (levels, shortcut, window)
+                    if o.status == oracle.FEASIBLE:
+                        assert c_obs[i] == o.c_obs
 
 
 @SETTINGS
@@ -105,7 +124,8 @@ def test_row_sweep_equals_the_oracle_bit_for_bit(c):
 def test_row_max_table_holds_the_maxima_of_every_power_of_two_span(t, levels):
     tile, _, _, _, _ = t
     rows, cols = tile.shape
-    row_max, sat = kernels.tile_index(np.ascontiguousarray(tile), levels)
+    index = kernels.tile_index(np.ascontiguousarray(tile), levels)
+    row_max, sat = index.row_max[0], index.sat[0]
     clean = np.where(np.isnan(tile), np.float32(1.0), tile)
     busy = ~(tile == 0.0)
     kept = busy.any(axis=1)  # the rows the sweep reads: the others are all 0.0, by the free-cell integral

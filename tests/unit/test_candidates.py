@@ -61,13 +61,13 @@ def test_single_candidate_and_zero_bound():
 def rollout(x0, y0, psi0, delta0, rates, v, dt, wheelbase, delta_max, ref_x=None, ref_y=None):
     n = len(v) - 1
     nc = len(rates)
-    out = [np.zeros((nc, n + 1)) for _ in range(4)]
+    out = [np.zeros((nc, n + 1)) for _ in range(6)]
     sum_e = np.zeros(nc)
     ref_x = np.zeros(n + 1) if ref_x is None else np.asarray(ref_x, float)
     ref_y = np.zeros(n + 1) if ref_y is None else np.asarray(ref_y, float)
     kernels.rollout_candidates(x0, y0, psi0, delta0, np.asarray(rates, float), np.asarray(v, float), n, dt,
-                               wheelbase, delta_max, ref_x, ref_y, *out, sum_e)
-    return (*out, sum_e)
+                               wheelbase, delta_max, ref_x, ref_y, n + 1, *out, sum_e)
+    return (*out[:4], sum_e)
 
 
 def test_one_ackermann_step_by_hand():

@@ -20,13 +20,12 @@ def c_obs_of(point_costs, peak_threshold=0.5):
     tile[4, :n] = point_costs
     tx = np.array([[-9.0] + [k - 1 - 4.5 for k in range(1, n + 1)]])  # point 0 (off the tile) is not swept
     ty = np.full((1, n + 1), 0.5)
-    sat = np.empty((11, 11), np.int32)
-    kernels.free_cell_integral(tile, sat)
+    index = kernels.tile_index(tile, 1)  # the bare tile as a one-level table
     c_max, c_obs = np.empty(1), np.empty(1)
     i_max, status = np.empty(1, np.int64), np.empty(1, np.int64)
     fp = np.zeros(1)
-    kernels.sweep_candidates(tx, ty, np.zeros((1, n + 1)), n, tile, sat, 0.0, 0.0, 1.0, fp, fp, 0.0, 0.0, 0.0,
-                             True, peak_threshold, c_max, i_max, c_obs, status)
+    kernels.sweep_candidates(tx, ty, np.ones((1, n + 1)), np.zeros((1, n + 1)), n, *index, np.zeros(n, np.int64),
+                             0.0, 0.0, 1.0, fp, fp, 0.0, 0.0, 0.0, True, peak_threshold, c_max, i_max, c_obs, status)
     return float(c_max[0]), int(i_max[0]), float(c_obs[0]), int(status[0])
 
 

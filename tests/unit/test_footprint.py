@@ -52,11 +52,12 @@ def test_same_body_as_the_oracle_grid_spans(vehicle, res):
 
 def sweep_one_point(tile, cx, cy, res, x, y, psi=0.0, fp_x=(0.0,), fp_y=(0.0,)):
     """The kernel on one trajectory point (point 1; point 0 is the state and is not swept)."""
-    tx, ty, tpsi = (np.array([[0.0, a]]) for a in (x, y, psi))
-    row_max, sat = kernels.tile_index(tile, 3)
+    tx, ty, tc, ts = (np.array([[0.0, a]]) for a in (x, y, math.cos(psi), math.sin(psi)))
+    index = kernels.tile_index(tile, 3)
     out = np.empty(1), np.empty(1, np.int64), np.empty(1), np.empty(1, np.int64)
     fx, fy = np.array(fp_x, float), np.array(fp_y, float)
-    kernels.sweep_candidates(tx, ty, tpsi, 1, row_max, sat, cx, cy, res, fx, fy, 0.0, 0.0, 1.0, False, 0.5, *out)
+    kernels.sweep_candidates(tx, ty, tc, ts, 1, *index, np.zeros(1, np.int64), cx, cy, res, fx, fy, 0.0, 0.0, 1.0,
+                             False, 0.5, *out)
     c_max, _, _, status = out
     return float(c_max[0]), int(status[0])
 

@@ -15,8 +15,10 @@ a shelf end beside a turn ahead never counts, which a straight ray would.
 Only what the tile shows is checked (a shifted footprint off the tile ends the
 search: unknown is not reported as blocked, the sweep's hard cut still treats
 it as not free). The footprint cost of every (point, offset) pose is the
-stage 6 sweep kernel itself, each pose a one-step track; the poses, and the
-corridor's distances to the route, are compiled (`route_kernels`).
+stage 6 sweep kernel itself, each pose a one-step track, over the sweep's
+index of the window of the tile the route ahead can reach
+(`kernels.index_region`); the poses, and the corridor's distances to the
+route, are compiled (`route_kernels`).
 
 A time-indexed tile is searched in frame 0, the cost at the tile's stamp: the question is what blocks the
 route now (a wall, a parked van, a pedestrian standing on it), which is braked for comfortably; where a
@@ -42,6 +44,7 @@ POSES_PER_ROUND = 4  # route poses blocked on the centre line whose shifted foot
 COARSE_MAX_M = 1.0  # the longest step between route poses before refinement [m]
 CORRIDOR_STRIDE = 2  # rollout steps between corridor checks (0.2 s at 10 Hz)
 _ON_ROUTE = np.zeros(1)  # the offset of the centre-line check
+_FRAME_0 = np.zeros(1, np.int64)  # the one swept point of a route pose reads frame 0 (never written to)
 
 
 class Blockage(msgspec.Struct, frozen=True):
@@ -74,8 +77,9 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
 
     Poses are taken along the route every quarter of the footprint's length (a blocked stretch is at least
     about the footprint long, so none is stepped over), then the first blocked one is refined between the
-    last passable pose and it to a cell. `index` is the tile as the sweep reads it (kernels.tile_index),
-    shared with stage 6.
+    last passable pose and it to a cell. `index` holds the buffers of the sweep's index of the tile (its
+    `tiles` the tile's frames; `kernels.empty_index`): its frame 0 is built here over the window the route
+    poses reach, and stage 6 builds it again over its own.
     """
     p = pp.path
     start, end = int(pp.seg_start[pointer]), int(pp.seg_end[pointer])
@@ -94,7 +98,8 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     shown = (cols * res / 2.0 - reach, rows * res / 2.0 - reach)
     sweep = (tile, index, fp, _side_offsets(corridor_half_width_m, res))
     s_coarse = s_vehicle + step * np.arange(1, n_coarse + 1)
-    k, bx, by = _first_blocked(s_coarse, route, shown, *sweep)
+    # The index's window: every shifted footprint of the coarse poses, and of the fine ones between them.
+    k, bx, by = _first_blocked(s_coarse, route, shown, *sweep, index_reach=reach + step)
     if k < 0:
         return None
     # Refine between the last passable pose (or the vehicle) and the first blocked one, a cell apart; the
@@ -120,41 +125,47 @@ def along_track(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
 
 
 def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], tile: TileIn,
-                   index: kernels.TileIndex, fp: Footprint, offsets: np.ndarray) -> tuple[int, float, float]:
+                   index: kernels.TileIndex, fp: Footprint, offsets: np.ndarray,
+                   index_reach: float = 0.0) -> tuple[int, float, float]:
     """The first of the route poses at arcs s_q that is not passable (the footprint, shifted sideways by some
     offset, touches a cell >= 1.0 at every offset), and its route point; (-1, nan, nan) if none is. Poses past
     the first the tile does not show (`shown`: how far from the tile centre a pose may lie) are not checked.
+    With `index_reach` > 0 frame 0 of `index` is first built over the window within that reach of the route
+    poses; else the window built before serves (the refinement's poses lie between the coarse ones).
 
     The route itself first, every pose in one sweep: on a clear route that is all (the usual cycle). Then
     every offset of the poses blocked on it, a few poses at a time in order along the route."""
-    cx, cy = float(tile.center_x), float(tile.center_y)
-    tx, ty, tpsi = np.empty((3, s_q.shape[0], 2))  # one allocation: each a C-contiguous (n, 2) track array
-    n = route_kernels.route_tracks(s_q, *route, _ON_ROUTE, shown[0], shown[1], cx, cy, tx, ty, tpsi)
+    cx, cy, res = float(tile.center_x), float(tile.center_y), float(tile.resolution_m)
+    tx, ty, tc, ts = np.empty((4, s_q.shape[0], 2))  # one allocation: each a C-contiguous (n, 2) track array
+    n = route_kernels.route_tracks(s_q, *route, _ON_ROUTE, shown[0], shown[1], cx, cy, tx, ty, tc, ts)
     if n == 0:
         return -1, math.nan, math.nan
-    blocked = np.flatnonzero(~_free(tx[:n], ty[:n], tpsi[:n], tile, index, fp))
+    if index_reach > 0.0:
+        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], index_reach, cx, cy, res, index.sat, index.row_max,
+                             index.box)
+    blocked = np.flatnonzero(~_free(tx[:n], ty[:n], tc[:n], ts[:n], tile, index, fp))
     n_off = offsets.shape[0]
     for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
         poses = blocked[lo : lo + POSES_PER_ROUND]
-        sx, sy, spsi = np.empty((3, poses.shape[0] * n_off, 2))
-        route_kernels.route_tracks(s_q[poses], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, spsi)
-        free = _free(sx, sy, spsi, tile, index, fp).reshape(poses.shape[0], n_off).any(axis=1)
+        sx, sy, sc, ss = np.empty((4, poses.shape[0] * n_off, 2))
+        route_kernels.route_tracks(s_q[poses], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, sc, ss)
+        free = _free(sx, sy, sc, ss, tile, index, fp).reshape(poses.shape[0], n_off).any(axis=1)
         if not free.all():
             i = int(poses[np.argmin(free)])
             return i, float(tx[i, 0]), float(ty[i, 0])
     return -1, math.nan, math.nan
 
 
-def _free(tx: np.ndarray, ty: np.ndarray, tpsi: np.ndarray, tile: TileIn, index: kernels.TileIndex,
+def _free(tx: np.ndarray, ty: np.ndarray, tc: np.ndarray, ts: np.ndarray, tile: TileIn, index: kernels.TileIndex,
           fp: Footprint) -> np.ndarray:
-    """Per one-step track (`route_kernels.route_tracks`): the footprint on its pose touches no cell >= 1.0, by
-    the stage 6 sweep itself."""
+    """Per one-step track (`route_kernels.route_tracks`): the footprint on its pose touches no cell >= 1.0 of
+    frame 0, by the stage 6 sweep itself."""
     n = tx.shape[0]
     c_max, c_obs = np.empty((2, n))
     i_max, status = np.empty((2, n), np.int64)
-    kernels.sweep_candidates(tx, ty, tpsi, 1, index.row_max, index.sat, float(tile.center_x),
-                             float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
-                             True, 1.0, c_max, i_max, c_obs, status)
+    kernels.sweep_candidates(tx, ty, tc, ts, 1, *index, _FRAME_0, float(tile.center_x), float(tile.center_y),
+                             float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius, True, 1.0, c_max, i_max,
+                             c_obs, status)
     return status == kernels.STATUS_FEASIBLE
 
 

@@ -24,6 +24,7 @@ class Footprint:
     cx: float  # centre of the enclosing disk [m]
     cy: float
     radius: float  # [m]
+    reach: float  # the farthest any part of the body lies from the rear axle: |centre| + radius [m]
     levels: int  # levels of the tile's row-max table (kernels.TileIndex) at the footprint's resolution
 
 
@@ -35,7 +36,7 @@ def rectangle_footprint(rear_m: float, front_m: float, width_m: float, resolutio
     radius = float(np.max(np.hypot(x - cx, y - cy)))
     # A tile row crosses the body over at most its diagonal, so it reads at most diagonal / r + 2 cells.
     max_cells = int(2.0 * radius / resolution_m) + 2
-    return Footprint(x=x, y=y, cx=cx, cy=cy, radius=radius, levels=row_levels(max_cells))
+    return Footprint(x=x, y=y, cx=cx, cy=cy, radius=radius, reach=abs(cx) + radius, levels=row_levels(max_cells))
 
 
 def vehicle_footprint(profile: VehicleProfile, resolution_m: float, padding_m: float = 0.0) -> Footprint:

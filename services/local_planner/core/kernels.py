@@ -8,22 +8,32 @@ held behind the optimizer. They run on the calling thread: on two shared cores
 a parallel region waits for a worker thread to be scheduled, which cost more
 than the second core saved (benchmarks/README.md, "Threads").
 
+The rollouts (docs/paper-readings.md, Stage 5) integrate IV-D in the paper's order, but without three libm
+calls per step: tan(delta) follows the steering's rotation by the fixed step deltadot dt (one division), and
+cos/sin(psi) rotate by the step's heading change through a short Taylor series (exact cos/sin whenever that
+change is too large for it). The headings' cosines and sines are kept for the sweep, which would otherwise
+compute them again per point.
+
 The sweep (docs/paper-readings.md, Stage 6) reads every cell the body
 rectangle covers at a trajectory point, row by row: per tile row the body's
 leftmost and rightmost point in that row give a column interval, and its
-maximum is two reads of a per-row range-maximum table built once per tile
-(`index_tile`), so a pose costs O(rows it spans), not O(cells it covers).
+maximum is two reads of a per-row range-maximum table, so a pose costs
+O(rows it spans), not O(cells it covers).
 
-Exact shortcut: the index also holds a summed-area table of the tile's
+The table is built per cycle only over the window of the tile the poses to be swept can reach
+(`index_region`: their bounding box grown by the body's reach), not the whole tile; a cell outside the
+window is read from the tile itself, so any window gives the same bits (the window only saves time).
+
+Exact shortcut: the index also holds a summed-area table of the window's
 non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
 footprint centre, so every cell it reads is in the pixel window of that disk
-(plus one cell of margin for rounding). When the window is inside the tile and
+(plus one cell of margin for rounding). When that window is inside the indexed window and
 holds no non-free cell, c_k = 0.0 without the row sweep; any other case runs
 it, so results equal the full sweep bit for bit.
 
-A time-indexed tile (core/frames.py) has one such index per frame, stacked (`FramesIndex`), and
-`sweep_candidates_framed` reads swept point k + 1 in its step's frame; both sweeps are `_sweep`, so one frame
-gives the one-frame sweep's bits.
+A tile is a stack of frames (a time-indexed tile, core/frames.py; a one-frame tile is a stack of one), each
+frame with its own table and integral over the same window (`TileIndex`), and `sweep_candidates` reads
+swept point k + 1 in its step's frame.
 """
 
 from __future__ import annotations
@@ -38,14 +48,27 @@ STATUS_FEASIBLE = 0
 STATUS_COLLISION = 1  # some footprint cell >= 1.0 (or off the tile, or NaN)
 STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route corridor (core/blockage.py)
 
+# Taylor coefficients of sin(h) and cos(h): for |h| <= ROTATION_MAX_RAD the first omitted terms are below
+# 1e-18 relative, so a step's rotation is correct to the last bit or two.
+_S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
+_C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
+ROTATION_MAX_RAD = 0.1  # larger heading changes per step take libm's cos and sin of the heading itself
+
 
 class TileIndex(NamedTuple):
-    """A tile as the sweep reads it, built once per tile (`tile_index`)."""
+    """A tile as the sweep reads it (`index_region` builds it for a cycle's poses).
 
-    # (levels * rows, cols) float32: level k holds max(tile[r, c : c + 2**k]), level 0 the tile itself, in the
+    Frame f of a stack: its cells `tiles[f]`, and over the window `box` = (r0, c0, n_rows, n_cols) of tile
+    cells its row-max table and its free-cell integral, indexed relative to the window's corner. Rows and
+    columns outside the window are read from `tiles` itself."""
+
+    tiles: np.ndarray  # (frames, rows, cols) float32
+    # (frames, levels * rows, cols) float32: level k, window row q at k * rows + q, holds
+    # max(tile[r0 + q, c0 + c : c0 + c + 2**k]) for c < n_cols - 2**k + 1 (level 0 the tile itself), in the window
     # rows with a non-free cell (the sweep reads no other row: the integral says it is all 0.0).
     row_max: np.ndarray
-    sat: np.ndarray  # (rows + 1, cols + 1) int32: non-free cells (value != 0, NaN included) in tile[:r, :c]
+    sat: np.ndarray  # (frames, rows + 1, cols + 1) int32: [f, q, c] = non-free cells in the window's [:q, :c]
+    box: np.ndarray  # (4,) int64: r0, c0, n_rows, n_cols
 
 
 def row_levels(max_cells: int) -> int:
@@ -53,84 +76,61 @@ def row_levels(max_cells: int) -> int:
     return max(1, int(max_cells).bit_length())
 
 
-def tile_index(tile: np.ndarray, levels: int, sat: np.ndarray | None = None) -> TileIndex:
-    """Build the sweep's index of a C-contiguous float32 tile; `sat` may be a reused (rows+1, cols+1) int32 buffer."""
-    rows, cols = tile.shape
-    if sat is None:
-        sat = np.empty((rows + 1, cols + 1), np.int32)
-    row_max = np.empty((levels * rows, cols), np.float32)
-    index_tile(tile, sat, row_max)
-    return TileIndex(row_max, sat)
+def as_stack(tile: np.ndarray) -> np.ndarray:
+    """A C-contiguous (rows, cols) tile as a stack of one frame (a view: a read-only tile stays read-only)."""
+    return tile.reshape((1,) + tile.shape)
 
 
-class FramesIndex(NamedTuple):
-    """A time-indexed tile as the sweep reads it: one TileIndex per frame, stacked; frame f's is
-    (row_max[f], sat[f]). Built a frame at a time (`index_frames`): a frame no step reads is never indexed."""
-
-    row_max: np.ndarray  # (frames, levels * rows, cols) float32
-    sat: np.ndarray  # (frames, rows + 1, cols + 1) int32
-
-    def frame(self, f: int) -> TileIndex:
-        return TileIndex(self.row_max[f], self.sat[f])
+def empty_index(stack: np.ndarray, levels: int) -> TileIndex:
+    """Unbuilt buffers of an index of a (frames, rows, cols) stack (`index_region` fills them)."""
+    frames, rows, cols = stack.shape
+    return TileIndex(stack, np.empty((frames, levels * rows, cols), np.float32),
+                     np.empty((frames, rows + 1, cols + 1), np.int32), np.zeros(4, np.int64))
 
 
-def frames_index(frames: int, rows: int, cols: int, levels: int) -> FramesIndex:
-    """Unbuilt buffers of a FramesIndex (`index_frames` fills them)."""
-    return FramesIndex(np.empty((frames, levels * rows, cols), np.float32), np.empty((frames, rows + 1, cols + 1),
-                                                                                      np.int32))
-
-
-def index_frames(stack: np.ndarray, index: FramesIndex, lo: int, hi: int) -> None:
-    """Index frames lo..hi-1 of a C-contiguous (frames, rows, cols) float32 stack into `index`; each frame is a
-    C-contiguous 2D tile, the type a one-frame tile has, so no kernel compiles for it."""
-    for f in range(lo, hi):
-        index_tile(stack[f], index.sat[f], index.row_max[f])
+def tile_index(tile: np.ndarray, levels: int) -> TileIndex:
+    """The whole of a C-contiguous float32 tile (rows, cols) or stack (frames, rows, cols) indexed, every frame:
+    what the sweep reads for any pose (tests and tools; a cycle indexes its poses' window, `index_region`)."""
+    stack = as_stack(tile) if tile.ndim == 2 else tile
+    index = empty_index(stack, levels)
+    index.box[:] = (0, 0, stack.shape[1], stack.shape[2])
+    index_box(stack, 0, stack.shape[0], index.sat, index.row_max, index.box)
+    return index
 
 
 @nb.njit(cache=True, nogil=True)
-def free_cell_integral(tile, out):  # pragma: no cover - compiled
-    """out[r, c] = number of non-free cells in tile[:r, :c]; out is (rows+1, cols+1) int32."""
-    rows, cols = tile.shape
-    for c in range(cols + 1):
-        out[0, c] = 0
-    for r in range(rows):
-        out[r + 1, 0] = 0
+def _index_frame(src, f, sat, row_max, r0, c0, nr, nc):  # pragma: no cover - compiled
+    """Frame f's free-cell integral and row-max table over the window (see TileIndex). Levels k >= 1 read NaN
+    as 1.0. Never read, so left as they were: level-k entries past n_cols - 2**k, and the window rows with no
+    non-free cell. One pass, a row at a time."""
+    rows = src.shape[1]
+    levels = row_max.shape[1] // rows
+    for c in range(nc + 1):
+        sat[f, 0, c] = 0
+    for q in range(nr):
+        row = src[f, r0 + q, c0 : c0 + nc]
+        up = sat[f, q]
+        out = sat[f, q + 1]
+        out[0] = 0
         acc = 0
-        for c in range(cols):
-            if not (tile[r, c] == 0.0):
+        for c in range(nc):
+            if not (row[c] == 0.0):
                 acc += 1
-            out[r + 1, c + 1] = out[r, c + 1] + acc
-
-
-@nb.njit(cache=True, nogil=True)
-def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
-    """The sweep's index of `tile` (see TileIndex): the free-cell integral into `sat`, the row-max table into
-    `row_max`, whose height sets the levels. Levels k >= 1 read NaN as 1.0. Never read, so left as they were:
-    level-k entries past cols - 2**k, and the rows with no non-free cell. One pass, a row at a time."""
-    rows, cols = tile.shape
-    levels = row_max.shape[0] // rows
-    for c in range(cols + 1):
-        sat[0, c] = 0
-    for r in range(rows):
-        src = tile[r]
-        sat[r + 1, 0] = 0
-        acc = 0
-        for c in range(cols):
-            if not (src[c] == 0.0):
-                acc += 1
-            sat[r + 1, c + 1] = sat[r, c + 1] + acc
+            out[c + 1] = up[c + 1] + acc
         if acc == 0:
             continue
-        dst = row_max[r]
-        for c in range(cols):
-            dst[c] = src[c]
+        dst = row_max[f, q]
+        for c in range(nc):
+            dst[c] = row[c]
         for k in range(1, levels):
             h = 1 << (k - 1)
-            n = cols - (1 << k) + 1
+            n = nc - (1 << k) + 1
+            if n <= 0:
+                break
             # Slices of distinct rows: the compiler sees they do not overlap and vectorizes.
-            a = row_max[(k - 1) * rows + r, :n]
-            b = row_max[(k - 1) * rows + r, h : h + n]
-            d = row_max[k * rows + r, :n]
+            a = row_max[f, (k - 1) * rows + q, :n]
+            b = row_max[f, (k - 1) * rows + q, h : h + n]
+            d = row_max[f, k * rows + q, :n]
             if k == 1:
                 for c in range(n):
                     x = a[c]
@@ -146,13 +146,88 @@ def index_tile(tile, sat, row_max):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _interval_max(row_max, f, rows, level_of, r, c0, c1):  # pragma: no cover - compiled
-    """max(frame f of the tile[r, c0..c1]) with NaN as 1.0, for 0 <= c0 <= c1 < cols: two reads at the level that fits
-    (level_of[n]: the highest level whose blocks are at most n cells), more only when the table has fewer levels
-    than the interval needs (a bare tile is one level)."""
+def index_box(stack, lo, hi, sat, row_max, box):  # pragma: no cover - compiled
+    """Index frames lo..hi-1 of the stack over the window `box` (r0, c0, n_rows, n_cols; inside the tile)."""
+    for f in range(lo, hi):
+        _index_frame(stack, f, sat, row_max, box[0], box[1], box[2], box[3])
+
+
+@nb.njit(cache=True, nogil=True)
+def index_region(  # pragma: no cover - compiled
+    stack, lo, hi,                  # (frames, rows, cols) float32; the frames lo..hi-1 to index
+    xs, ys,                         # (m, p) every pose to be swept (rear axle) [m]
+    reach,                          # how far from its rear axle a pose's body reaches [m]
+    tile_cx, tile_cy, res,
+    sat, row_max, box,              # a TileIndex's buffers; box (4,) int64 is set to the window
+):
+    """Index frames lo..hi-1 over the window of tile cells within `reach` (plus two cells for rounding) of the
+    poses' bounding box, cut to the tile: every cell the sweep can read at these poses, and the free-window
+    shortcut's pixel windows. Returns the number of window cells (0: no pose near the tile)."""
+    rows = stack.shape[1]
+    cols = stack.shape[2]
+    x_lo = np.inf
+    x_hi = -np.inf
+    y_lo = np.inf
+    y_hi = -np.inf
+    for i in range(xs.shape[0]):
+        for k in range(xs.shape[1]):
+            x = xs[i, k]
+            y = ys[i, k]
+            x_lo = min(x_lo, x)
+            x_hi = max(x_hi, x)
+            y_lo = min(y_lo, y)
+            y_hi = max(y_hi, y)
+    half_w = cols * res / 2.0
+    half_h = rows * res / 2.0
+    r0 = rows
+    r1 = -1
+    c0 = cols
+    c1 = -1
+    if x_lo <= x_hi and y_lo <= y_hi:  # a NaN pose (never given) or none: an empty window, all read from tiles
+        u_lo = math.floor((x_lo - reach - tile_cx + half_w) / res) - 2.0
+        u_hi = math.floor((x_hi + reach - tile_cx + half_w) / res) + 2.0
+        v_lo = math.floor((half_h - (y_hi + reach - tile_cy)) / res) - 2.0
+        v_hi = math.floor((half_h - (y_lo - reach - tile_cy)) / res) + 2.0
+        c0 = int(max(u_lo, 0.0)) if u_lo < cols else cols
+        c1 = int(min(u_hi, cols - 1.0)) if u_hi >= 0.0 else -1
+        r0 = int(max(v_lo, 0.0)) if v_lo < rows else rows
+        r1 = int(min(v_hi, rows - 1.0)) if v_hi >= 0.0 else -1
+    if r1 < r0 or c1 < c0:
+        box[0] = 0
+        box[1] = 0
+        box[2] = 0
+        box[3] = 0
+        return 0
+    box[0] = r0
+    box[1] = c0
+    box[2] = r1 - r0 + 1
+    box[3] = c1 - c0 + 1
+    for f in range(lo, hi):
+        _index_frame(stack, f, sat, row_max, box[0], box[1], box[2], box[3])
+    return box[2] * box[3]
+
+
+@nb.njit(cache=True, nogil=True)
+def _scan_max(stack, f, r, c0, c1):  # pragma: no cover - compiled
+    """max(frame f of the tile[r, c0..c1]) with NaN as 1.0, cell by cell (outside the indexed window)."""
+    m = 0.0
+    for c in range(c0, c1 + 1):
+        v = stack[f, r, c]
+        if v != v:
+            v = 1.0
+        if v > m:
+            m = v
+    return m
+
+
+@nb.njit(cache=True, nogil=True)
+def _interval_max(row_max, f, rows, level_of, q, c0, c1):  # pragma: no cover - compiled
+    """max(frame f of window row q, window columns c0..c1) with NaN as 1.0, for 0 <= c0 <= c1 < n_cols: two reads
+    at the level that fits (level_of[n]: the highest level whose blocks are at most n cells), more only when the
+    table has fewer levels than the interval needs (a bare tile is one level)."""
     k = level_of[c1 - c0 + 1]
     w = 1 << k
-    base = k * rows + r
+    base = k * rows + q
     m = 0.0
     c = c0
     while c1 - c + 1 > 2 * w:  # only with too few levels: whole blocks first
@@ -205,11 +280,19 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _body_cost(row_max, sat, f, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3,
+def _body_cost(stack, row_max, sat, f, box, level_of, u0, v0, u1, v1, u2, v2, u3,
                v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell of frame f the convex quadrilateral (pixel coordinates, corners in order)
-    covers; cells off the tile read 1.0 (row_max, sat: a FramesIndex; indexed, not sliced, per frame). Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's extreme
-    u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines)."""
+    covers; cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's
+    extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): from the
+    index inside its window, from the tile outside it."""
+    rows = stack.shape[1]
+    cols = stack.shape[2]
+    br0 = box[0]
+    bc0 = box[1]
+    br1 = br0 + box[2]  # one past the window
+    bc1 = bc0 + box[3]
+    nc = box[3]
     au, av, aq, ak = _edge(u0, v0, u1, v1)
     bu, bv, bq, bk = _edge(u1, v1, u2, v2)
     cu, cv, cq, ck = _edge(u2, v2, u3, v3)
@@ -241,8 +324,16 @@ def _body_cost(row_max, sat, f, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3
             c_k = max(c_k, 1.0)
             c0 = max(c0, 0)
             c1 = min(c1, cols - 1)
-        if c0 <= c1 and sat[f, r + 1, cols] != sat[f, r, cols]:  # a row with no non-free cell reads 0.0
-            v = _interval_max(row_max, f, rows, level_of, r, c0, c1)
+        if c0 > c1:
+            continue
+        if br0 <= r and r < br1 and bc0 <= c0 and c1 < bc1:
+            q = r - br0
+            if sat[f, q + 1, nc] != sat[f, q, nc]:  # a window row with no non-free cell reads 0.0
+                v = _interval_max(row_max, f, rows, level_of, q, c0 - bc0, c1 - bc0)
+                if v > c_k:
+                    c_k = v
+        else:
+            v = _scan_max(stack, f, r, c0, c1)
             if v > c_k:
                 c_k = v
     return c_k
@@ -254,83 +345,106 @@ def rollout_candidates(  # pragma: no cover - compiled
     rates,                          # (Nc,) steering rates after shaping [rad/s]
     v,                              # (n_steps+1,) signed speed profile [m/s]
     n_steps, dt, wheelbase, delta_max,
-    ref_x, ref_y,                   # (n_steps+1,) reference trajectory [m]; NaN past its horizon
+    ref_x, ref_y,                   # (n_steps+1,) reference trajectory [m]
+    n_compared,                     # points 0..n_compared-1 are compared with it (N_ref + 1)
     out_x, out_y, out_psi, out_delta,   # (Nc, n_steps+1)
+    out_cos, out_sin,               # (Nc, n_steps+1) cos and sin of out_psi, for the sweep
     out_sum_e,                      # (Nc,) inline deviation sum (IV-E) [m]
 ):
-    """Stage 5: Ackermann integration in the paper's order (IV-D) with Sigma_e (IV-E)."""
+    """Stage 5: Ackermann integration in the paper's order (IV-D) with Sigma_e (IV-E).
+
+    delta_{k+1} = clamp(delta_k + rate dt) as written; tan(delta_{k+1}) by rotating (cos, sin)(delta) by the
+    fixed rate dt while delta moves (tan(delta_max) once it holds at the limit); cos/sin(psi_{k+1}) by rotating
+    the previous ones by omega dt (exact libm values past ROTATION_MAX_RAD). psi itself is summed as written.
+    Each step is within a few ulps of the libm-per-step integration, and the same inputs give the same bits."""
+    tan_max = math.tan(delta_max)
+    cd0 = math.cos(delta0)
+    sd0 = math.sin(delta0)
+    c0 = math.cos(psi0)
+    s0 = math.sin(psi0)
+    dx = x0 - ref_x[0]
+    dy = y0 - ref_y[0]
+    e0 = math.sqrt(dx * dx + dy * dy) if n_compared > 0 else 0.0
+    gdt = dt / wheelbase
     for i in range(rates.shape[0]):
-        rate = rates[i]
+        step = rates[i] * dt
+        cb = math.cos(step)
+        sb = math.sin(step)
         x = x0
         y = y0
         psi = psi0
         d = delta0
-        out_x[i, 0] = x
-        out_y[i, 0] = y
-        out_psi[i, 0] = psi
-        out_delta[i, 0] = d
-        sum_e = math.hypot(x - ref_x[0], y - ref_y[0])
-        d_tan, tan_d = math.nan, 0.0
+        cd = cd0
+        sd = sd0
+        c = c0
+        s = s0
+        sum_e = e0
+        out_x[i, 0] = x0
+        out_y[i, 0] = y0
+        out_psi[i, 0] = psi0
+        out_delta[i, 0] = delta0
+        out_cos[i, 0] = c0
+        out_sin[i, 0] = s0
+        tan_d = sd0 / cd0
         for k in range(n_steps):
-            # delta, omega from the new delta, psi, x/y with the new psi.
-            d = d + rate * dt
-            if d > delta_max:
-                d = delta_max
-            elif d < -delta_max:
-                d = -delta_max
-            if d != d_tan:  # at the steering limit (or a zero rate) delta repeats: so does its tangent
-                d_tan, tan_d = d, math.tan(d)
-            omega = v[k] / wheelbase * tan_d
-            psi = psi + omega * dt
-            x = x + v[k] * math.cos(psi) * dt
-            y = y + v[k] * math.sin(psi) * dt
+            vk = v[k]
+            dn = d + step
+            if dn > delta_max:
+                dn = delta_max
+                tan_d = tan_max
+            elif dn < -delta_max:
+                dn = -delta_max
+                tan_d = -tan_max
+            elif dn != d:  # at the steering limit (or a zero rate) delta repeats: so does its tangent
+                cdn = cd * cb - sd * sb
+                sd = sd * cb + cd * sb
+                cd = cdn
+                tan_d = sd / cd
+            d = dn
+            h = vk * gdt * tan_d  # omega dt
+            psi = psi + h
+            if -ROTATION_MAX_RAD < h and h < ROTATION_MAX_RAD:
+                h2 = h * h
+                sh = h + h * h2 * (_S3 + h2 * (_S5 + h2 * (_S7 + h2 * _S9)))
+                ch = 1.0 + h2 * (_C2 + h2 * (_C4 + h2 * (_C6 + h2 * (_C8 + h2 * _C10))))
+                cn = c * ch - s * sh
+                s = s * ch + c * sh
+                c = cn
+            else:
+                c = math.cos(psi)
+                s = math.sin(psi)
+            x = x + vk * c * dt
+            y = y + vk * s * dt
             out_x[i, k + 1] = x
             out_y[i, k + 1] = y
             out_psi[i, k + 1] = psi
             out_delta[i, k + 1] = d
-            if ref_x[k + 1] == ref_x[k + 1]:  # no reference point past its horizon: not compared
-                sum_e += math.hypot(x - ref_x[k + 1], y - ref_y[k + 1])
+            out_cos[i, k + 1] = c
+            out_sin[i, k + 1] = s
+            if k + 1 < n_compared:  # no reference point past its horizon: not compared
+                dx = x - ref_x[k + 1]
+                dy = y - ref_y[k + 1]
+                sum_e += math.sqrt(dx * dx + dy * dy)
         out_sum_e[i] = sum_e
 
 
 @nb.njit(cache=True, nogil=True)
 def sweep_candidates(  # pragma: no cover - compiled
-    traj_x, traj_y, traj_psi,       # (Nc, n_steps+1) rollouts; points 1..n_steps are swept
+    traj_x, traj_y,                 # (Nc, n_steps+1) rollouts; points 1..n_steps are swept
+    traj_cos, traj_sin,             # (Nc, n_steps+1) cos and sin of their headings
     n_steps,
-    row_max, sat,                   # the tile's index (TileIndex); a bare tile is a one-level row_max
+    tiles, row_max, sat, box,       # a TileIndex
+    step_frame,                     # (n_steps,) int64: the frame swept point k + 1 reads (core/frames.py)
     tile_cx, tile_cy, res,
     fp_x, fp_y,                     # footprint points, rear-axle frame [m]: the body is the rectangle they span
     fp_cx, fp_cy, fp_r,             # footprint disk: centre and radius [m]
     use_shortcut, peak_threshold,
     out_cmax, out_imax, out_cobs, out_status,  # (Nc,)
 ):
-    """Stage 6 sweep over one frame: c_k = max over the body's cells, hard cut at 1.0, C_obs (VI-B, VI-D)."""
-    _sweep(traj_x, traj_y, traj_psi, n_steps, row_max.reshape((1, row_max.shape[0], row_max.shape[1])),
-           sat.reshape((1, sat.shape[0], sat.shape[1])), np.zeros(n_steps, np.int64), tile_cx, tile_cy, res,
-           fp_x, fp_y, fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs, out_status)
-
-
-@nb.njit(cache=True, nogil=True)
-def sweep_candidates_framed(  # pragma: no cover - compiled
-    traj_x, traj_y, traj_psi, n_steps,
-    row_max, sat,                   # (frames, ...) one TileIndex per frame, stacked (`FramesIndex`)
-    step_frame,                     # (n_steps,) int64: the frame swept point k + 1 reads (core/frames.py)
-    tile_cx, tile_cy, res, fp_x, fp_y, fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold,
-    out_cmax, out_imax, out_cobs, out_status,
-):
-    """Stage 6 sweep over a time-indexed tile: as `sweep_candidates`, point k + 1 read in frame step_frame[k]."""
-    _sweep(traj_x, traj_y, traj_psi, n_steps, row_max, sat, step_frame, tile_cx, tile_cy, res, fp_x, fp_y,
-           fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs, out_status)
-
-
-@nb.njit(cache=True, nogil=True)
-def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_cx, tile_cy, res, fp_x, fp_y,
-           fp_cx, fp_cy, fp_r, use_shortcut, peak_threshold, out_cmax, out_imax, out_cobs,
-           out_status):  # pragma: no cover - compiled
-    """Both sweeps: the same arithmetic whatever the frame, so one frame gives the one-frame sweep's bits."""
-    rows = sat3.shape[1] - 1
-    cols = row_max3.shape[2]
-    levels = row_max3.shape[1] // rows
+    """Stage 6 sweep: c_k = max over the body's cells in its step's frame, hard cut at 1.0, C_obs (VI-B, VI-D)."""
+    rows = tiles.shape[1]
+    cols = tiles.shape[2]
+    levels = row_max.shape[1] // rows
     level_of = np.zeros(cols + 1, np.int64)  # the table level an interval of n cells is read at
     for n in range(2, cols + 1):
         k = level_of[n - 1]
@@ -338,6 +452,10 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
     half_w = cols * res / 2.0  # B
     half_h = rows * res / 2.0  # S
     inv_res = 1.0 / res
+    br0 = box[0]
+    bc0 = box[1]
+    br1 = br0 + box[2] - 1  # the window's last row and column
+    bc1 = bc0 + box[3] - 1
     x_lo, x_hi, y_lo, y_hi = fp_x.min(), fp_x.max(), fp_y.min(), fp_y.max()
     for i in range(traj_x.shape[0]):
         c_max = -1.0
@@ -348,8 +466,8 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
             f = step_frame[k]
             x = traj_x[i, k + 1]
             y = traj_y[i, k + 1]
-            cpsi = math.cos(traj_psi[i, k + 1])
-            spsi = math.sin(traj_psi[i, k + 1])
+            cpsi = traj_cos[i, k + 1]
+            spsi = traj_sin[i, k + 1]
             c_k = -1.0
             if use_shortcut:
                 wx = x + cpsi * fp_cx - spsi * fp_cy
@@ -359,8 +477,12 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
                 c1 = int(math.floor((wx + fp_r - tile_cx + half_w) * inv_res)) + 1
                 r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) * inv_res)) - 1
                 r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) * inv_res)) + 1
-                if c0 >= 0 and r0 >= 0 and c1 < cols and r1 < rows:
-                    busy = sat3[f, r1 + 1, c1 + 1] - sat3[f, r0, c1 + 1] - sat3[f, r1 + 1, c0] + sat3[f, r0, c0]
+                if c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1:
+                    q0 = r0 - br0
+                    q1 = r1 - br0 + 1
+                    a0 = c0 - bc0
+                    a1 = c1 - bc0 + 1
+                    busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
                     if busy == 0:
                         c_k = 0.0
             if c_k < 0.0:
@@ -373,7 +495,7 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(row_max3, sat3, f, rows, cols, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                c_k = _body_cost(tiles, row_max, sat, f, box, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
@@ -400,24 +522,21 @@ def _sweep(traj_x, traj_y, traj_psi, n_steps, row_max3, sat3, step_frame, tile_c
 
 
 def warm_up() -> None:
-    """Compile (or load from the disk cache) every kernel before the first cycle."""
-    tile = np.zeros((4, 4), np.float32)
-    index = tile_index(tile, 2)
-    wire_tile = tile.copy()
-    wire_tile.setflags(write=False)  # a tile decoded from the wire is a read-only view: a type of its own
-    tile_index(wire_tile, 2)
+    """Compile (or load from the disk cache) every kernel before the first cycle, for a tile built in process
+    and one decoded from the wire (a read-only view: a type of its own), of one frame or several."""
     n, nc = 2, 2
     rates = np.zeros(nc)
     v = np.ones(n + 1)
     ref = np.zeros(n + 1)
-    tx, ty, tpsi, tdelta = (np.zeros((nc, n + 1)) for _ in range(4))
-    rollout_candidates(0.0, 0.0, 0.0, 0.0, rates, v, n, 0.1, 1.0, 0.5, ref, ref, tx, ty, tpsi, tdelta, np.empty(nc))
+    tx, ty, tpsi, tdelta, tc, ts = (np.zeros((nc, n + 1)) for _ in range(6))
+    rollout_candidates(0.0, 0.0, 0.0, 0.0, rates, v, n, 0.1, 1.0, 0.5, ref, ref, n + 1, tx, ty, tpsi, tdelta, tc,
+                       ts, np.empty(nc))
     fp = np.zeros(1)
     outs = (np.empty(nc), np.empty(nc, np.int64), np.empty(nc), np.empty(nc, np.int64))
-    sweep_candidates(tx, ty, tpsi, n, index.row_max, index.sat, 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0, True, 0.5, *outs)
     stack = np.zeros((2, 4, 4), np.float32)
-    framed = frames_index(2, 4, 4, 2)
     for frames in (stack, np.frombuffer(stack.tobytes(), np.float32).reshape(stack.shape)):  # in process, wire
-        index_frames(frames, framed, 0, 2)
-    sweep_candidates_framed(tx, ty, tpsi, n, framed.row_max, framed.sat, np.zeros(n, np.int64), 0.0, 0.0, 0.1, fp,
-                            fp, 0.0, 0.0, 0.0, True, 0.5, *outs)
+        index = empty_index(frames, 2)
+        index_region(frames, 0, 2, tx, ty, 0.1, 0.0, 0.0, 0.1, index.sat, index.row_max, index.box)
+        index_box(frames, 0, 2, index.sat, index.row_max, index.box)
+        sweep_candidates(tx, ty, tc, ts, n, *index, np.zeros(n, np.int64), 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0,
+                         True, 0.5, *outs)

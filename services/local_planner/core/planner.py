@@ -183,7 +183,7 @@ def tile_reach(tile: TileIn, x: float, y: float, fp: Footprint) -> float:
 
 
 class _Workspace:
-    """Preallocated kernel outputs, grown on demand (no effect on results).
+    """Preallocated kernel outputs and the sweep index's buffers, grown on demand (no effect on results).
 
     Flat buffers viewed as C-contiguous (Nc, N+1) arrays: a strided view
     would be a new numba type and compile inside a cycle.
@@ -191,22 +191,36 @@ class _Workspace:
 
     def __init__(self) -> None:
         self._cap = (0, 0)
-        self._tile_shape = (0, 0)
+        self._views_of = (0, 0)
+        self._index_of: tuple = ()
+        self._zero_frames = np.zeros(0, np.int64)
 
     def views(self, n_c: int, n_pts: int):
-        if self._cap[0] < n_c or self._cap[1] < n_c * n_pts:
-            self._cap = (max(n_c, self._cap[0]), max(n_c * n_pts, self._cap[1]))
-            self._traj = [np.empty(self._cap[1]) for _ in range(4)]
-            self._vec = [np.empty(self._cap[0]) for _ in range(3)] + [np.empty(self._cap[0], np.int64) for _ in range(2)]
-        traj = [b[: n_c * n_pts].reshape(n_c, n_pts) for b in self._traj]
-        vec = [b[:n_c] for b in self._vec]
-        return traj, vec
+        """(x, y, psi, delta, cos psi, sin psi) as (Nc, N+1) arrays, (sum_e, c_max, c_obs, i_max, status) as (Nc,)."""
+        if self._views_of != (n_c, n_pts):
+            if self._cap[0] < n_c or self._cap[1] < n_c * n_pts:
+                self._cap = (max(n_c, self._cap[0]), max(n_c * n_pts, self._cap[1]))
+                self._traj = [np.empty(self._cap[1]) for _ in range(6)]
+                self._vec = ([np.empty(self._cap[0]) for _ in range(3)]
+                             + [np.empty(self._cap[0], np.int64) for _ in range(2)])
+            self._views = ([b[: n_c * n_pts].reshape(n_c, n_pts) for b in self._traj], [b[:n_c] for b in self._vec])
+            self._views_of = (n_c, n_pts)
+        return self._views
 
-    def sat(self, rows: int, cols: int) -> np.ndarray:
-        if self._tile_shape != (rows, cols):
-            self._tile_shape = (rows, cols)
-            self._sat = np.empty((rows + 1, cols + 1), np.int32)
-        return self._sat
+    def index(self, stack: np.ndarray, levels: int) -> kernels.TileIndex:
+        """The sweep index's buffers for a (frames, rows, cols) stack, unbuilt (`kernels.index_region` builds
+        them); kept from cycle to cycle while the stack's shape and the levels stay."""
+        key = (stack.shape, levels)
+        if self._index_of != key:
+            self._index_of = key
+            self._index = kernels.empty_index(stack, levels)
+        return self._index._replace(tiles=stack)
+
+    def zero_frames(self, n_steps: int) -> np.ndarray:
+        """(n_steps,) int64 zeros: every step of a one-frame tile reads frame 0 (never written to)."""
+        if self._zero_frames.shape[0] < n_steps:
+            self._zero_frames = np.zeros(n_steps, np.int64)
+        return self._zero_frames[:n_steps]
 
 
 class _Rollouts(NamedTuple):
@@ -221,6 +235,8 @@ class _Rollouts(NamedTuple):
     y: np.ndarray
     psi: np.ndarray
     delta: np.ndarray
+    cos: np.ndarray  # cos and sin of psi, for the sweep
+    sin: np.ndarray
     sum_e: np.ndarray
     # Filled by stage 6's sweep.
     c_max: np.ndarray
@@ -293,7 +309,7 @@ class Planner:
         travel = s.psi + (math.pi if direction < 0 else 0.0)
         speed = s.v * direction  # speed along the active direction
         t1 = clock()
-        index, framed = self._tile_integral(tile)
+        index = self._tile_index(tile)
         blockage = blockage_ahead(pp, ptr, s.x, s.y, tile, index, self.footprint(tile.resolution_m),
                                   self.params.context.corridor_half_width_m, self._blockage_horizon(s.v))
         L, goal = self._lookahead(pp, limits, tile, s, ptr, travel, blockage)
@@ -328,7 +344,7 @@ class Planner:
         t4 = clock()
         ro = self._rollouts(s, direction, speed, d_eff, v_along, ref)
         t5 = clock()
-        table, traj = self._select(ro, ref, tile, index, framed, goal, L, d_eff)
+        table, traj = self._select(ro, ref, tile, index, goal, L, d_eff)
         t6 = clock()
         completion, st = self._completion(pp, st, s, goal, travel)
         t7 = clock()
@@ -456,17 +472,12 @@ class Planner:
         t_s = speed / veh.comfort_decel_mps2 + ctx.reaction_time_s
         return int(min(n_horizon, max(math.ceil(t_s / dt), math.ceil(0.5 / dt))))
 
-    def _tile_integral(self, tile: TileIn) -> tuple[kernels.TileIndex, kernels.FramesIndex | None]:
-        """The tile as the sweep reads it (its row maxima and free-cell integral), once per cycle: frame 0's index
-        (the blockage search reads the tile as it is now), and for a time-indexed tile the stack it belongs to,
-        whose later frames stage 6 indexes as far as its steps reach (`_select`)."""
-        levels = self.footprint(tile.resolution_m).levels
-        if tile.frames is None:
-            data = np.ascontiguousarray(tile.data)
-            return kernels.tile_index(data, levels, self._ws.sat(*data.shape)), None
-        framed = kernels.frames_index(*tile.frames.shape, levels)
-        kernels.index_frames(tile.frames, framed, 0, 1)
-        return framed.frame(0), framed
+    def _tile_index(self, tile: TileIn) -> kernels.TileIndex:
+        """The buffers of the tile as the sweep reads it (its frames, their row maxima and free-cell integrals),
+        unbuilt: the blockage search builds frame 0 over the window its route poses reach (it reads the tile as
+        it is now), stage 6 the frames its steps read over the window its rollouts reach (`_select`)."""
+        stack = kernels.as_stack(np.ascontiguousarray(tile.data)) if tile.frames is None else tile.frames
+        return self._ws.index(stack, self.footprint(tile.resolution_m).levels)
 
     def _braking(self, pp: PreparedPath, ptr: int, speed: float, s: VehicleStateIn, direction: int, travel: float,
                  goal: LookaheadGoal, threat: ThreatIn, blockage: Blockage | None) -> tuple[float, BrakingDecision]:
@@ -560,17 +571,15 @@ class Planner:
         rates = candidate_rates(u_max, u_return, delta0, opt.n_candidates, opt.shaping_eps)
         v_signed = np.ascontiguousarray(v_along * direction)
         n_c = rates.shape[0]
-        (tx, ty, tpsi, tdelta), (sum_e, c_max, c_obs, i_max, status) = self._ws.views(n_c, n_steps + 1)
-        ref_x, ref_y = ref.compared()
+        (tx, ty, tpsi, tdelta, tc, ts), (sum_e, c_max, c_obs, i_max, status) = self._ws.views(n_c, n_steps + 1)
         kernels.rollout_candidates(float(s.x), float(s.y), float(s.psi), float(delta0), rates, v_signed, n_steps,
-                                   opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref_x, ref_y, tx, ty, tpsi, tdelta,
-                                   sum_e)
-        return _Rollouts(u_max, u_return, rates, v_signed, n_steps, tx, ty, tpsi, tdelta, sum_e, c_max, c_obs, i_max,
-                         status)
+                                   opt.dt_s, veh.wheelbase_m, veh.max_steer_rad, ref.x, ref.y, ref.n_horizon + 1,
+                                   tx, ty, tpsi, tdelta, tc, ts, sum_e)
+        return _Rollouts(u_max, u_return, rates, v_signed, n_steps, tx, ty, tpsi, tdelta, tc, ts, sum_e, c_max, c_obs,
+                         i_max, status)
 
-    def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, index: kernels.TileIndex,
-                framed: kernels.FramesIndex | None, goal: LookaheadGoal, L: float,
-                d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
+    def _select(self, ro: _Rollouts, ref: Reference, tile: TileIn, index: kernels.TileIndex, goal: LookaheadGoal,
+                L: float, d_eff: float) -> tuple[CandidateTable, TrajectoryOut | None]:
         """Stage 6: footprint SDF sweep (each point in its own frame of a time-indexed tile), hard cut, route
         corridor, cost terms, adaptive weights, choice.
 
@@ -578,14 +587,18 @@ class Planner:
         ctx, opt = self.params.context, self.params.optimizer
         fp = self.footprint(tile.resolution_m)
         n_steps, tx, ty, tpsi = ro.n_steps, ro.x, ro.y, ro.psi
-        where = (float(tile.center_x), float(tile.center_y), float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy,
-                 fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max, ro.i_max, ro.c_obs, ro.status)
-        if framed is None:
-            kernels.sweep_candidates(tx, ty, tpsi, n_steps, index.row_max, index.sat, *where)
+        cx, cy, res = float(tile.center_x), float(tile.center_y), float(tile.resolution_m)
+        if tile.frames is None:
+            frame_of, n_frames = self._ws.zero_frames(n_steps), 1
         else:
             frame_of = step_frames(tile, n_steps, opt.dt_s)
-            kernels.index_frames(tile.frames, framed, 1, int(frame_of.max(initial=0)) + 1)  # frame 0 is indexed already
-            kernels.sweep_candidates_framed(tx, ty, tpsi, n_steps, framed.row_max, framed.sat, frame_of, *where)
+            n_frames = int(frame_of.max(initial=0)) + 1
+        # The frames the steps read, over the window the rollouts' bodies reach.
+        kernels.index_region(index.tiles, 0, n_frames, tx, ty, fp.reach, cx, cy, res, index.sat, index.row_max,
+                             index.box)
+        kernels.sweep_candidates(tx, ty, ro.cos, ro.sin, n_steps, *index, frame_of, cx, cy, res, fp.x, fp.y, fp.cx,
+                                 fp.cy, fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max,
+                                 ro.i_max, ro.c_obs, ro.status)
         # The corridor: a vehicle already outside it (a detour's end, a localization jump) may keep its
         # deviation, never grow it, so it can always steer back; it never empties the candidates by itself.
         n_check = self._corridor_steps(abs(float(ro.v_signed[0])), ref.n_horizon)

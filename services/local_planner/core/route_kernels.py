@@ -116,7 +116,7 @@ def route_tracks(  # pragma: no cover - compiled
     s_seg, seg_x, seg_y, seg_psi,   # the active segment's waypoints: arc [m], position, unwrapped heading
     offsets,                        # (n_off,) lateral offsets, left of the route positive [m]
     lim_x, lim_y, tile_cx, tile_cy,  # a pose is shown by the tile while |x - cx| <= lim_x, |y - cy| <= lim_y
-    out_x, out_y, out_psi,          # (n * n_off, 2): one-step sweep tracks, row i * n_off + j
+    out_x, out_y, out_cos, out_sin,  # (n * n_off, 2): one-step sweep tracks, row i * n_off + j; the heading's cos, sin
 ):
     """The route poses at s_q, each shifted sideways by every offset, as one-step tracks for the stage 6 sweep
     (both points the shifted pose: the sweep reads point 1). Stops at the first pose the tile does not
@@ -131,13 +131,16 @@ def route_tracks(  # pragma: no cover - compiled
         psi = _interp(s_seg, seg_psi, s, j)
         if not (abs(x - tile_cx) <= lim_x and abs(y - tile_cy) <= lim_y):
             return i
-        nx = -math.sin(psi)  # left normal of the body heading
-        ny = math.cos(psi)
+        sin_psi = math.sin(psi)
+        cos_psi = math.cos(psi)
+        nx = -sin_psi  # left normal of the body heading
+        ny = cos_psi
         for m in range(n_off):
             r = i * n_off + m
             out_x[r, 0] = out_x[r, 1] = x + nx * offsets[m]
             out_y[r, 0] = out_y[r, 1] = y + ny * offsets[m]
-            out_psi[r, 0] = out_psi[r, 1] = psi
+            out_cos[r, 0] = out_cos[r, 1] = cos_psi
+            out_sin[r, 0] = out_sin[r, 1] = sin_psi
     return s_q.shape[0]
 
 
@@ -270,7 +273,7 @@ def warm_up() -> None:
     speed_profile(0.5, 0.5, 1.0, 0.1, 1.0, 2, np.empty(3))
     s = np.array([0.0, 1.0])
     reference_points(v, 0.1, 2, 1.0, 0.0, s, s, s, s, s, 0.5, *(np.empty(3) for _ in range(6)))
-    tracks = [np.empty((2, 2)) for _ in range(3)]
+    tracks = [np.empty((2, 2)) for _ in range(4)]
     route_tracks(s, s, s, s, s, np.zeros(1), 1.0, 1.0, 0.0, 0.0, *tracks)
     tx = np.zeros((2, 3))
     hold_corridor(tx, tx, v, v, 2, 2, 1.0, 0.05, np.zeros(2, np.int64), 0, 2, np.empty(2))
