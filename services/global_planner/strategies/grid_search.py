@@ -85,7 +85,7 @@ def warm_up() -> None:
     """Compile (or load from the disk cache) every kernel at start, so no plan pays for it."""
     free = np.ones((3, 3), dtype=np.bool_)
     pts = np.zeros((1, 1))
-    cost_to_go(np.ones((3, 3)), 1, 1, 1.0)
+    cost_to_go(np.ones((3, 3), dtype=np.float32), 1, 1, 1.0)  # hybrid_astar's coarse grid is float32
     rows_free(free, -1.5, 1.5, 1.0, pts, pts)
     cost = np.zeros((3, 3))
     rows_worst_at(cost, -1.5, 1.5, 1.0, 0.0, 0.0, pts, pts)

@@ -152,7 +152,8 @@ def _context(world, vehicle: VehicleProfile, params: PlannerParams, margin: floa
     free = clear >= nearest
     span = params.preferred_clearance_m - nearest
     proximity = np.clip((params.preferred_clearance_m - clear) / span, 0.0, 1.0) if span > 0 else np.zeros(clear.shape)
-    proximity = np.where(free, proximity, np.inf)
+    # float64 whatever the raster's dtype (its float32 values exactly): the kernels have one signature to warm
+    proximity = np.ascontiguousarray(np.where(free, proximity, np.inf), dtype=np.float64)
     step_wanted = max(2.0 * res, 0.1)
     n_bins = int(min(max(round(2 * math.pi * radius / step_wanted), 16), 72))
     step = radius * 2 * math.pi / n_bins
@@ -171,7 +172,8 @@ def _context(world, vehicle: VehicleProfile, params: PlannerParams, margin: floa
     # nearest obstacle in a gap); inadmissible by at most the overhang behind the axle, like the weight.
     coarse_clear = dist - math.sqrt(0.5) * res - vehicle.width_m / 2
     coarse_near = np.clip((params.preferred_clearance_m - coarse_clear) / span, 0.0, 1.0) if span > 0 else 0.0
-    coarse_cost = np.where(coarse_free, 1.0 + params.clearance_cost * coarse_near, np.inf)
+    # float32 as the raster's distances are (common/world.py); without a span its 1s and infs are exact in it
+    coarse_cost = np.where(coarse_free, 1.0 + params.clearance_cost * coarse_near, np.inf).astype(np.float32)
     return Context(static=static, free=free, proximity=proximity, outline=outline, radius=radius, margin=margin,
                    n_bins=n_bins, step=step,
                    coarse_cost=coarse_cost, coarse_cell=cell, coarse_west=static.west_x,
