@@ -6,6 +6,9 @@ run's figures, its real-time factor and whether it met its scenario's pass
 criteria (the scenario file's `[criteria]` table), and writes one PNG per
 scenario (the driven paths of every seed and planner over the world).
 `--json` prints one JSON object per run on stdout instead of the table.
+A fleet file among the scenarios (`[[fleet]]`: no single mission) runs in the
+fleet's lockstep loop (`benchmarks.fleet_closed_loop`), all its vehicles on
+one clock, and gives one record per vehicle (`"fleet": true`, its own table).
 `--generated N [--seed S]` runs N generated worlds (`steerstack generate`'s
 families) instead of the suite. `--results` runs the suite (or the generated
 worlds) on every planner and writes benchmarks/RESULTS.md (`benchmarks.results`).
@@ -129,31 +132,88 @@ def main(argv: list[str] | None = None) -> int:
     stream = sys.stderr if args.json else sys.stdout
     console = Console(stderr=args.json, width=None if stream.isatty() else 220)  # a log file gets the whole table
     planners = args.planner or ["steerstack"]
-    done = run_with_progress(jobs(scenarios, planners, seeds, threats=args.threat or [threat_registry.DEFAULT]),
-                             console, processes)
+    threats = args.threat or [threat_registry.DEFAULT]
+    # A fleet file ([[fleet]]: a shared world, a start and mission per vehicle) has no single mission: its
+    # vehicles run together in the fleet's lockstep loop (benchmarks/fleet_closed_loop.py), one record each.
+    fleets = [sc for sc in scenarios if sc.fleet]
+    singles = [sc for sc in scenarios if not sc.fleet]
+    done = run_with_progress(jobs(singles, planners, seeds, threats=threats), console, processes) if singles else []
     results = [r for r, _ in done]
     traces = [t for _, t in done]
+    fleet_runs = run_fleets(fleets, planners, seeds, threats, console)
     if args.json:
         for r in results:
             row = msgspec.to_builtins(r.metrics)
             row.update(passed=r.passed, why=r.why)
             print(msgspec.json.encode(row).decode(), flush=True)
+        for records in fleet_runs:
+            for row in records:
+                print(msgspec.json.encode(row).decode(), flush=True)
     else:
-        console.print(results_table(results))
+        if results:
+            console.print(results_table(results))
+        if fleet_runs:
+            console.print(fleet_table(fleet_runs))
     if args.generated is None:  # one plot per world would be hundreds of files
-        for sc in scenarios:
+        for sc in singles:
             png = plot_scenario(sc, [t for t in traces if t.scenario == sc.name], args.out / f"{sc.name}.png")
             console.print(f"plot: {png}")
     else:
         for row in results_md.generated_rows(results, by_family=True):
             console.print("  ".join(row))
-    passed = sum(r.passed for r in results)
-    worst = min(results, key=lambda r: r.metrics.real_time_factor).metrics
-    console.print(f"{passed}/{len(results)} runs passed; real-time factor {real_time_factor(traces):.1f}x "
-                  f"({sum(t.sim_s for t in traces):.0f} s simulated in {sum(t.wall_s for t in traces):.1f} s of "
-                  f"run wall time); slowest run {worst.real_time_factor:.1f}x ({worst.scenario} / {worst.planner} / "
-                  f"seed {worst.seed})")
+    if results:
+        passed = sum(r.passed for r in results)
+        worst = min(results, key=lambda r: r.metrics.real_time_factor).metrics
+        console.print(f"{passed}/{len(results)} runs passed; real-time factor {real_time_factor(traces):.1f}x "
+                      f"({sum(t.sim_s for t in traces):.0f} s simulated in {sum(t.wall_s for t in traces):.1f} s "
+                      f"of run wall time); slowest run {worst.real_time_factor:.1f}x ({worst.scenario} / "
+                      f"{worst.planner} / seed {worst.seed})")
+    if fleet_runs:
+        passed = sum(records[0]["passed"] for records in fleet_runs)
+        console.print(f"fleet: {passed}/{len(fleet_runs)} runs passed (every vehicle at its criteria's outcome, no "
+                      f"collision, no contact); slowest fleet run "
+                      f"{min(records[0]['real_time_factor'] for records in fleet_runs):.1f}x real time, all its "
+                      "vehicles on one clock")
     return 0
+
+
+def run_fleets(fleets: Sequence, planners: Sequence[str], seeds: int, threats: Sequence[str],
+               console) -> list[list[dict]]:
+    """Each fleet scenario's lockstep runs (every planner, threat and seed; vehicle i runs seed + i), in this
+    process on one numba thread as a worker runs: per run the records of its vehicles
+    (`fleet_closed_loop.vehicle_records`)."""
+    from benchmarks.fleet_closed_loop import FleetClosedLoop, vehicle_records
+    from benchmarks.suite import criteria_of, one_numba_thread
+
+    out = []
+    with one_numba_thread():
+        for sc in fleets:
+            for planner in planners:
+                for threat in threats:
+                    for seed in range(seeds):
+                        console.print(f"fleet {sc.name} / {planner} / {threat} / seed {seed} "
+                                      f"({len(sc.fleet)} vehicles)")
+                        result = FleetClosedLoop(sc, planner, seed, threat=threat).run()
+                        out.append(vehicle_records(result, criteria_of(sc), threat))
+    return out
+
+
+def fleet_table(fleet_runs: Sequence[list[dict]]):
+    from rich.table import Table
+
+    table = Table(title="fleet closed-loop evaluation (benchmarks/fleet_closed_loop.py)")
+    for col in ("scenario", "planner", "threat", "seed", "vehicle", "outcome", "pass", "end s", "coll",
+                "contacts", "min gap m", "yield s", "ebrake", "rt x", "why not"):
+        table.add_column(col, justify="left" if col in ("scenario", "planner", "threat", "vehicle", "outcome",
+                                                         "why not") else "right")
+    for records in fleet_runs:
+        for row in records:
+            table.add_row(row["scenario"], row["planner"], row["threat"], str(row["seed"]), row["vehicle"],
+                          row["outcome"], "[green]pass" if row["passed"] else "[red]FAIL", _fmt(row["time_s"], 1),
+                          str(row["collisions"]), str(row["vehicle_contacts"]),
+                          _fmt(row["min_vehicle_clearance_m"]), _fmt(row["yield_s"], 1), str(row["ebrake_events"]),
+                          _fmt(row["real_time_factor"], 1), "; ".join(row["why"]))
+    return table
 
 
 if __name__ == "__main__":

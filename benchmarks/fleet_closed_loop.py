@@ -168,6 +168,31 @@ class FleetClosedLoop:
         self._contact[m.fleet_id] = touching
 
 
+def vehicle_records(r: FleetResult, criteria: Criteria, threat: str = threats.DEFAULT) -> list[dict]:
+    """One record per vehicle of a fleet run, for `steerstack evaluate --json`: the keys a single run's record
+    has where they mean the same (scenario, planner, threat, seed, outcome in lower case, collisions,
+    ebrake_events, time_s, real_time_factor, passed, why), then the fleet's own. `passed` and `why` judge the
+    whole fleet run (every vehicle at the criteria's outcome, no collision, no contact between vehicles);
+    `real_time_factor` is the fleet run's: all its vehicles on one clock."""
+    why = []
+    for v in r.vehicles:
+        if v.outcome.lower() != criteria.outcome:
+            why.append(f"{v.vehicle}: outcome {v.outcome.lower()} ({v.reason})")
+        if v.collisions:
+            why.append(f"{v.vehicle}: {v.collisions} collision(s)")
+        if v.vehicle_contacts:
+            why.append(f"{v.vehicle}: {v.vehicle_contacts} contact(s) with another vehicle")
+    passed = r.passed(criteria)
+    rtf = r.sim_s / r.wall_s if r.wall_s > 0 else math.inf
+    return [{
+        "scenario": r.scenario, "planner": r.planner, "threat": threat, "seed": r.seed, "fleet": True,
+        "vehicle": v.vehicle, "fleet_vehicles": len(r.vehicles), "outcome": v.outcome.lower(), "reason": v.reason,
+        "time_s": round(v.end_s, 2), "collisions": v.collisions, "vehicle_contacts": v.vehicle_contacts,
+        "min_vehicle_clearance_m": v.min_vehicle_clearance_m, "yield_s": v.yield_s, "ebrake_events": v.ebrakes,
+        "sim_s": round(r.sim_s, 2), "wall_s": r.wall_s, "real_time_factor": rtf, "passed": passed, "why": why,
+    } for v in r.vehicles]
+
+
 def run(scenario: Scenario | str, planner: str = "steerstack", seed: int = 0, **kwargs) -> FleetResult:
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     return FleetClosedLoop(sc, planner, seed, **kwargs).run()

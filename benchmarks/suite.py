@@ -128,7 +128,7 @@ def _single_threaded_worker() -> None:
 
 
 @contextmanager
-def _one_numba_thread() -> Iterator[None]:
+def one_numba_thread() -> Iterator[None]:
     before = numba.get_num_threads()
     _single_threaded_worker()
     try:
@@ -149,7 +149,7 @@ def evaluate(work: Sequence[Job], on_done: Callable[[Job, Result, RunTrace], Non
     work = list(work)
     if processes <= 1 or len(work) <= 1:
         out = []
-        with _one_numba_thread():
+        with one_numba_thread():
             for job in work:
                 result, trace = run_job(job)
                 out.append((result, trace))
