@@ -11,8 +11,12 @@ safely and timeouts, and every failing run. With `--crossings` it compares
 the threat implementations on the crossing scenarios (every suite scenario
 with actors) and writes the "Crossings" section: collisions, e-brakes, time
 lost against the same run without actors, minimum clearance to the actors.
-Each writer replaces only its own part of the file (the generated and the
-crossings sections sit between their markers). The file is generated; edit
+On the suite it also runs the planner and threat benches and writes the
+"Benchmarks" section: each figure with its command and its ratio against the
+targets, beside the suite's planner cycles and real-time factors per scenario
+(`benchmarks.bench_figures`; `--no-benches` leaves it out).
+Each writer replaces only its own part of the file (the generated, the
+crossings and the benchmarks sections sit between their markers). The file is generated; edit
 this module, not the file.
 """
 
@@ -31,6 +35,7 @@ from typing import Sequence
 import msgspec
 import numpy as np
 
+from benchmarks import bench_figures
 from benchmarks.closed_loop import RunTrace
 from benchmarks.scenario_plot import plot_scenario
 from benchmarks.suite import (PLANNERS, Result, criteria_of, family_counts, family_of, generate_worlds,
@@ -390,12 +395,14 @@ def render_crossings(runs: Sequence[CrossingRun], seeds: int, command: str) -> s
     return "\n".join(parts)
 
 
-MARKED_PARTS = {"generated": (GENERATED_BEGIN, GENERATED_END), "crossings": (CROSSINGS_BEGIN, CROSSINGS_END)}
+MARKED_PARTS = {"generated": (GENERATED_BEGIN, GENERATED_END), "crossings": (CROSSINGS_BEGIN, CROSSINGS_END),
+                "benchmarks": (bench_figures.BENCH_BEGIN, bench_figures.BENCH_END)}
 
 
 def write_part(path: Path, suite_text: str | None = None, generated_text: str | None = None,
-               crossings_text: str | None = None) -> None:
-    """Replace the suite part, the generated section or the crossings section of `path`, keeping the others."""
+               crossings_text: str | None = None, benches_text: str | None = None) -> None:
+    """Replace the suite part, the generated, the crossings or the benchmarks section of `path`, keeping the
+    others."""
     rest = path.read_text() if path.exists() else ""
     old: dict[str, str] = {}
     for key, (begin, end) in MARKED_PARTS.items():
@@ -403,7 +410,7 @@ def write_part(path: Path, suite_text: str | None = None, generated_text: str | 
             head, tail = rest.split(begin, 1)
             block, tail = tail.split(end, 1)
             old[key], rest = begin + block + end, head + tail.lstrip("\n")
-    new = {"generated": generated_text, "crossings": crossings_text}
+    new = {"generated": generated_text, "crossings": crossings_text, "benchmarks": benches_text}
     parts = [(rest if suite_text is None else suite_text).strip("\n")]
     parts += [old.get(key, "") if new[key] is None else new[key] for key in MARKED_PARTS]
     path.write_text("\n\n".join(part for part in parts if part) + "\n")
@@ -471,6 +478,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="run the crossing scenarios on each threat implementation and write the 'Crossings' section")
     p.add_argument("--threat", action="append", metavar="NAME",
                    help="with --crossings: an implementation to compare (repeat; default every registered one)")
+    p.add_argument("--no-benches", action="store_true",
+                   help="on the suite: leave out the benches and the 'Benchmarks' section (kept as it was)")
     args = p.parse_args(sys.argv[1:] if argv is None else argv)
     if args.crossings:
         return crossings_command(args.threat, args.seeds, args.jobs, args.out)
@@ -504,7 +513,11 @@ def main(argv: list[str] | None = None) -> int:
         done = run_with_progress(jobs(scenarios, PLANNERS, seeds, extra_seeds=True), console, processes)
         results, traces = [r for r, _ in done], [t for _, t in done]
         command = f"steerstack evaluate --results{seeds_flag}{jobs_flag}"
-        write_part(args.out, suite_text=render(results, traces, seeds, command, scenarios))
+        benches = None
+        if not args.no_benches:  # after the suite, so the runs' worker processes no longer share the cores
+            console.print("benches: " + "; ".join(bench_figures.commands().values()))
+            benches = bench_figures.render(bench_figures.collect(), results, traces, command)
+        write_part(args.out, suite_text=render(results, traces, seeds, command, scenarios), benches_text=benches)
         for sc in scenarios:
             plot_scenario(sc, [t for t in traces if t.scenario == sc.name], args.plots / f"{sc.name}.png")
     console.print(f"wrote {args.out}; real-time factor {real_time_factor(traces):.1f}x over all runs, slowest run "
