@@ -5,11 +5,20 @@ with its receipt time (monotonic, so clocks of other hosts do not matter),
 hands perception messages to the node as they arrive, runs the node's cycle
 at 10 Hz and publishes what it returns. The e-brake flag has its own express
 publisher, fed by the node the moment the latched flag changes.
+
+The loop shares the interpreter with one subscriber thread per key (Zenoh runs
+each callback subscriber on its own thread: two per vehicle, about 1,200
+messages a second at 20 vehicles), so the switch interval is shortened to
+SWITCH_INTERVAL_S as the local planner's is (docs/design.md, "Emergency
+brake"): the loop waits for the GIL at most that long behind a callback, not
+the interpreter's default 5 ms, each time it hands it over (README.md, "Fleet
+mode").
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from common import keys, logs
@@ -26,6 +35,7 @@ from services.threat.core.model import ThreatModel
 from services.threat.node import ThreatNode
 
 NAME = "threat"
+SWITCH_INTERVAL_S = 0.0005  # the interpreter's GIL switch interval in this process (default 0.005)
 
 
 class VehicleThreat:
@@ -112,6 +122,7 @@ class ThreatService:
 
 def build(bus: Bus, args: argparse.Namespace, params: ThreatParams) -> ThreatService:
     """The world, the tile and the vehicle: the params' [tile] and map, else (simulation) the scenario's."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     scenario = load_scenario(args.scenario) if args.scenario is not None else None
     if args.vehicle_profile:
         profiles = dict.fromkeys(args.vehicle, load_vehicle(args.vehicle_profile))
