@@ -13,7 +13,12 @@ vehicle's planner is driving, the bench measures for `--duration` seconds:
 - cycle times: the planner's `PlannerStatus.stage_ns` summed (its seven stages' wall time); for the
   threat, the stamp step from one vehicle to the next within a tick (one vehicle's cycle: the loop runs
   them one after another); each loop's whole tick over every vehicle;
-- CPU share per process: utime + stime from /proc/<pid>/stat at both ends of the window.
+- CPU share per process: utime + stime from /proc/<pid>/stat at both ends of the window;
+- runqueue wait per process: the time its threads were runnable but not running (the second field of
+  /proc/<pid>/task/<tid>/schedstat, summed over its threads) over the window, in cores like the CPU share.
+  A loop's tick is its own CPU time, the time it waits runnable for a core (preempted, or woken and not
+  yet run) and the time it sleeps (the GIL, a lock): a tail that comes with a runqueue wait is the
+  scheduler's, not the work's (docs/deploy.md, "How many vehicles per core").
 
 The arithmetic (missed cycles, /proc parsing, CPU share) is pure and tested (tests/unit/test_fleet_bench.py);
 no test asserts a timing.
@@ -85,6 +90,13 @@ def proc_cpu_ticks(stat_text: str) -> int:
     """
     rest = stat_text[stat_text.rindex(")") + 2:].split()
     return int(rest[11]) + int(rest[12])  # rest[0] is field 3 (state)
+
+
+def schedstat_ns(text: str) -> tuple[int, int]:
+    """(time on a CPU, time runnable waiting for one), ns, from the text of /proc/<pid>/task/<tid>/schedstat
+    (its three fields: run time, runqueue wait, timeslices)."""
+    run, wait = text.split()[:2]
+    return int(run), int(wait)
 
 
 def cpu_share(ticks_start: int, ticks_end: int, wall_s: float, clk_tck: int) -> float:
@@ -207,6 +219,29 @@ class Collected:
     recording: bool = False
 
 
+def _read_wait_ns(pid: int) -> dict[int, int] | None:
+    """Runqueue wait (ns) of each thread of `pid`, by thread id (None: the process is gone)."""
+    try:
+        tids = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+    except OSError:
+        return None
+    out = {}
+    for tid in tids:
+        try:
+            out[tid] = schedstat_ns(Path(f"/proc/{pid}/task/{tid}/schedstat").read_text())[1]
+        except (OSError, ValueError):
+            continue  # a thread that ended between the listing and the read
+    return out
+
+
+def wait_share(start: dict[int, int], end: dict[int, int], wall_s: float) -> float:
+    """Runqueue wait of a process over `wall_s` seconds, in cores (1.0: one thread waiting all the time),
+    over the threads alive at both ends (a thread that started or ended inside the window is left out)."""
+    if wall_s <= 0:
+        raise ValueError(f"wall_s {wall_s} must be > 0")
+    return sum(end[t] - start[t] for t in start.keys() & end.keys()) / 1e9 / wall_s
+
+
 def _read_ticks(pid: int) -> int | None:
     try:
         return proc_cpu_ticks(Path(f"/proc/{pid}/stat").read_text())
@@ -304,8 +339,10 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
             got.recording = True
             start_ns, t0 = time.time_ns(), time.monotonic()
             ticks0 = {name: _read_ticks(pid) for name, pid in pids.items()}
+            waits0 = {name: _read_wait_ns(pid) for name, pid in pids.items()}
             time.sleep(duration_s)
             ticks1 = {name: _read_ticks(pid) for name, pid in pids.items()}
+            waits1 = {name: _read_wait_ns(pid) for name, pid in pids.items()}
             end_ns, wall_s = time.time_ns(), time.monotonic() - t0
             got.recording = False
             load = os.getloadavg()
@@ -318,6 +355,8 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     result["cpu_share"] = {name: round(cpu_share(ticks0[name], ticks1[name], wall_s, clk), 3)
                            for name in pids if ticks0[name] is not None and ticks1[name] is not None}
     result["cpu_share_total"] = round(sum(result["cpu_share"].values()), 3)
+    result["runqueue_wait_share"] = {name: round(wait_share(waits0[name], waits1[name], wall_s), 3)
+                                     for name in pids if waits0[name] is not None and waits1[name] is not None}
     result["cpu_share_per_vehicle"] = {name: round(share / n_vehicles, 4) for name, share in result["cpu_share"].items()
                                        if name not in ("router", "bench")}
     result["load_average"] = [round(x, 2) for x in load]
@@ -405,7 +444,8 @@ def render(r: dict) -> str:
     lines = [f"fleet bench: {r['vehicles']} vehicles, {r['window_s']:.1f} s window, {r['obstacles']} pedestrians each "
              f"(obstacles per perception message: mean {seen['mean']}, max {seen['max']}), {r['cpus']} CPUs, "
              f"load {r['load_average']}"]
-    rows = [("service", "missed", "max_gap_ms", "cycle p50/p99 ms", "loop tick p50/p99 ms", "loop missed", "cpu")]
+    rows = [("service", "missed", "max_gap_ms", "cycle p50/p99 ms", "loop tick p50/p99 ms", "loop missed", "cpu",
+             "rq wait")]
     rep = r["services_report"]
     for svc in r["services"] + ["router", "bench"]:
         s = rep.get(svc, {})
@@ -415,7 +455,8 @@ def render(r: dict) -> str:
         rows.append((svc, str(s.get("missed_cycles", "-")), str(s.get("max_gap_ms", "-")),
                      f"{cyc['p50_ms']} / {cyc['p99_ms']}" if cyc and cyc["n"] else "-",
                      f"{main['tick_p50_ms']} / {main['tick_p99_ms']}" if main else "-",
-                     str(main["missed"]) if main else "-", f"{r['cpu_share'].get(svc, 0.0):.2f}"))
+                     str(main["missed"]) if main else "-", f"{r['cpu_share'].get(svc, 0.0):.2f}",
+                     f"{r.get('runqueue_wait_share', {}).get(svc, 0.0):.2f}"))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
     lines.append(f"cpu total: {r['cpu_share_total']:.2f} of {r['cpus']} cores; crashed: {r['crashed'] or 'none'}")

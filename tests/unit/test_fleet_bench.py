@@ -16,7 +16,9 @@ from benchmarks.fleet_bench import (
     max_gap_ns,
     missed_cycles,
     proc_cpu_ticks,
+    schedstat_ns,
     summarize_loops,
+    wait_share,
     within_tick_steps,
 )
 from common.periodic import advance
@@ -68,6 +70,23 @@ def test_cpu_share_is_cpu_seconds_over_wall_seconds():
     assert cpu_share(0, 2000, 10.0, 100) == pytest.approx(2.0)  # two cores busy
     with pytest.raises(ValueError, match="wall_s"):
         cpu_share(0, 1, 0.0, 100)
+
+
+def test_run_and_runqueue_wait_from_a_thread_schedstat():
+    assert schedstat_ns("65952579 40935240 52\n") == (65952579, 40935240)
+    with open(f"/proc/thread-self/schedstat") as f:
+        run, wait = schedstat_ns(f.read())
+    assert run > 0 and wait >= 0
+
+
+def test_runqueue_wait_share_sums_the_threads_alive_at_both_ends():
+    start = {1: 0, 2: 1_000_000_000, 3: 5}  # thread 3 ended inside the window
+    end = {1: 500_000_000, 2: 2_500_000_000, 4: 9_000_000_000}  # thread 4 started inside it
+    # threads 1 and 2 waited 0.5 s + 1.5 s in 10 s: 0.2 of a core
+    assert wait_share(start, end, 10.0) == pytest.approx(0.2)
+    assert wait_share({}, {}, 1.0) == 0.0
+    with pytest.raises(ValueError, match="wall_s"):
+        wait_share(start, end, 0.0)
 
 
 def test_one_vehicles_share_of_a_tick_is_the_stamp_step_to_the_next_vehicle():
