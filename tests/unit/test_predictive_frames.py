@@ -56,7 +56,7 @@ def test_frames_shape_and_step():
 
 
 def test_frame_k_has_the_obstacle_where_it_will_be_k_steps_on_row_0_north():
-    model = build()
+    model = build(growth_sigmas=0.0)  # where the disk is; how it grows: the growth tests below
     spec = model.spec
     ob = Obstacle(id="p", kind="pedestrian", x=CX + 2.0, y=CY + 3.0, radius_m=0.3, vx=2.0, vy=0.0)
     tiles = model.sdf(model.initial_state(), STATE, [ob], 0)  # never observed: constant velocity from where it is
@@ -104,6 +104,36 @@ def test_a_tracked_disk_grows_with_its_uncertainty_up_to_the_cap():
     row, _ = cell(CX, CY, model.spec)
     widths = [int((tiles[k][row] == 1.0).sum()) for k in range(7)]
     assert widths[-1] > widths[0] and widths == sorted(widths)
+
+
+def test_a_standing_pedestrian_is_drawn_as_it_stands_in_every_frame():
+    """Its disk does not grow (README.md, "Uncertainty"): every frame is the baseline's tile. Grown, the planner
+    swerves round a pedestrian waiting beside the route without slowing for it."""
+    model, baseline = build(), registry.from_scenario("baseline", SCENARIO)
+    still = [Obstacle(id="p", kind="pedestrian", x=CX + 3.0, y=CY - 1.5, radius_m=0.3)]
+    mstate, _ = walk(model, lambda t: still, 15)
+    now = 14 * 100_000_000
+    assert all(tr.confirmed(model.mp.tracker) for tr in mstate.tracks.tracks)
+    radius = model.disks_at(model.reckon(mstate, still, now), np.arange(7) * 0.25, now, 2.0)[0, :, 4]
+    assert np.all(radius == 0.3)
+    tiles = model.sdf(mstate, STATE, still, now)
+    assert all(np.array_equal(t, baseline.sdf(None, STATE, still, now)[0]) for t in tiles)
+
+
+def test_a_faster_walker_s_disk_grows_faster_in_proportion_to_its_speed():
+    """2 sigma = 2 * sigma_rate_cv[pedestrian, k] * speed (steady walkers: constant velocity), below the cap."""
+    model = build(growth_sigmas=2.0, max_growth_m=5.0)
+    rate = model.motion.sigma_rate_cv[0]
+    grown = {}
+    for speed in (0.7, 1.4):
+        mstate, obstacles = walk(model, lambda t: [Obstacle(id="p", kind="pedestrian", x=CX - 3.0 + speed * t,
+                                                            y=CY, radius_m=0.3, vx=speed, vy=0.0)], 15)
+        now = 14 * 100_000_000
+        predicted = model.reckon(mstate, obstacles, now)
+        assert not predicted[0].pred.learned
+        grown[speed] = model.disks_at(predicted, model.horizons_s, now, 2.0)[0, :, 4] - 0.3
+        assert grown[speed] == pytest.approx(2.0 * rate * speed, rel=1e-6)
+    assert np.all(grown[1.4] > grown[0.7])
 
 
 def test_a_track_missed_by_perception_stays_in_the_tiles_for_max_coast_s():

@@ -60,6 +60,16 @@ def test_the_shipped_model_is_what_training_on_the_shipped_recording_gives():
     assert motion.SHIPPED.stat().st_size <= 1024 * 1024
 
 
+def test_the_uncertainty_is_the_held_out_error_per_unit_speed():
+    # sqrt((0.3^2 + 0.4^2 + 0.0^2) / (1^2 + 2^2 + 0^2)) = sqrt(0.25 / 5): the least-squares rate of e^2 = (r s)^2
+    assert train._rate([0.3, 0.4, 0.0], [1.0, 2.0, 0.0]) == pytest.approx(0.05 ** 0.5)
+    assert train._rate([], []) == 0.0
+    model = MotionModel.load(motion.SHIPPED)
+    walking, standing = model.predict(decelerating(1.2, 0.0)), model.predict(decelerating(0.0, 0.0))
+    assert walking.sigma == pytest.approx(np.concatenate([[0.0], model.sigma_rate_cv[0] * 1.2]))
+    assert np.all(standing.sigma == 0.0)  # standing still: no heading, no growth
+
+
 def decelerating(speed: float, decel: float) -> Track:
     """A pedestrian walking north that has braked at `decel` for the last second (10 Hz history)."""
     history = tuple((int(i * 1e8), 0.0, speed + decel * (1.0 - i * 0.1)) for i in range(11))

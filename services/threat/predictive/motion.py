@@ -21,9 +21,13 @@ cue (all four accelerations below `min_cue_mps2`: a steady walker's future
 departures from constant velocity are not in its past), a feature more than
 `z_max` training standard deviations out.
 
-Uncertainty: `sigma[kind, k]` (model) or `sigma_cv[kind, k]` (fallback) is the
-RMS displacement error at h_k on the held-out tracks (m), interpolated in tau
-like the displacement.
+Uncertainty: the 1-sigma position error at h_k is `sigma_rate[kind, k] * s`
+(model) or `sigma_rate_cv[kind, k] * s` (fallback), the held-out tracks' error
+per unit speed (s), interpolated in tau like the displacement. It grows with
+the speed: a fast walker's prediction goes wrong faster than a slow one's, and
+a standing obstacle's disk does not grow at all (whether and where it will
+start is not in its state; the e-brake answers a start, as the baseline's
+does: README.md, "Uncertainty").
 
 Everything here is +, -, *, / and sqrt on float64 (no atan2, no exp, no BLAS
 reduction whose order depends on the machine), so the training on the shipped
@@ -54,14 +58,14 @@ FEATURES = (
     "stop_residual",    # along-track displacement at h of braking at -accel_along_0.5 to a stop, minus s h [m]
 )
 LAGS_S = (0.5, 1.0)
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: sigma_rate, sigma_rate_cv (error per unit speed) instead of sigma, sigma_cv
 SHIPPED = Path(__file__).resolve().parents[3] / "models" / "threat-motion.npz"
 
 
 class Prediction(NamedTuple):
     dx: np.ndarray  # (H + 1,) displacement at times (0, h_1 .. h_H) from the track's last update [m]
     dy: np.ndarray
-    sigma: np.ndarray  # (H + 1,) its 1-sigma position error [m] (0 at 0)
+    sigma: np.ndarray  # (H + 1,) its 1-sigma position error [m] (0 at 0; 0 throughout standing still)
     learned: bool  # the model was used (False: constant velocity)
 
 
@@ -137,14 +141,15 @@ class MotionModel:
         self.mean = np.asarray(arrays["mean"], dtype=np.float64)  # (kinds, H, F)
         self.scale = np.asarray(arrays["scale"], dtype=np.float64)
         self.enabled = np.asarray(arrays["enabled"], dtype=bool)  # (kinds,)
-        self.sigma = np.asarray(arrays["sigma"], dtype=np.float64)  # (kinds, H)
-        self.sigma_cv = np.asarray(arrays["sigma_cv"], dtype=np.float64)
+        self.sigma_rate = np.asarray(arrays["sigma_rate"], dtype=np.float64)  # (kinds, H): error per speed [s]
+        self.sigma_rate_cv = np.asarray(arrays["sigma_rate_cv"], dtype=np.float64)
         self.min_speed_mps = float(arrays["min_speed_mps"])
         self.min_cue_mps2 = float(arrays["min_cue_mps2"])
         self.z_max = float(arrays["z_max"])
         shape = (len(KINDS), len(self.horizons_s))
         if (int(arrays["format_version"]) != FORMAT_VERSION or self.weights.shape != (*shape, 2, len(FEATURES) + 1)
-                or self.mean.shape != (*shape, len(FEATURES)) or self.sigma.shape != shape
+                or self.mean.shape != (*shape, len(FEATURES)) or self.sigma_rate.shape != shape
+                or self.sigma_rate_cv.shape != shape
                 or not np.all(np.diff(self.horizons_s) > 0) or self.horizons_s[0] <= 0):
             raise ValueError("not a threat motion model of this format (format_version, shapes, horizons)")
 
@@ -161,10 +166,10 @@ class MotionModel:
     def predict(self, track: Track) -> Prediction:
         """Displacements at (0, h_1 .. h_H) from the track's state at its last update."""
         vx, vy = track.x.v, track.y.v
+        s = math.sqrt(vx * vx + vy * vy)
         h = np.concatenate([[0.0], self.horizons_s])
         k = kind_index(track.kind)
-        sigma_cv = np.concatenate([[0.0], self.sigma_cv[max(k, 0)]])
-        cv = Prediction(vx * h, vy * h, sigma_cv, False)
+        cv = Prediction(vx * h, vy * h, self.sigma_cv(k, s), False)
         if k < 0 or not self.enabled[k]:
             return cv
         f = features(track, self.horizons_s, self.min_speed_mps, self.min_cue_mps2)
@@ -174,12 +179,16 @@ class MotionModel:
         if not np.all(np.abs(z) <= self.z_max):
             return cv
         along, across = residual(self.weights[k], z)
-        s = math.sqrt(vx * vx + vy * vy)
         ux, uy = vx / s, vy / s
         lon = np.maximum(s * self.horizons_s + along, 0.0)
         dx = np.concatenate([[0.0], lon * ux - across * uy])
         dy = np.concatenate([[0.0], lon * uy + across * ux])
-        return Prediction(dx, dy, np.concatenate([[0.0], self.sigma[k]]), True)
+        return Prediction(dx, dy, np.concatenate([[0.0], self.sigma_rate[k] * s]), True)
+
+    def sigma_cv(self, k: int, speed_mps: float) -> np.ndarray:
+        """(H + 1,) the 1-sigma error of constant velocity at (0, h_1 .. h_H) for kind index k (another kind:
+        the first's) at speed_mps [m]."""
+        return np.concatenate([[0.0], self.sigma_rate_cv[max(k, 0)] * speed_mps])
 
 
 def residual(w: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

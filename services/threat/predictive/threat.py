@@ -8,8 +8,9 @@ time after `now_ns`:
 - a perceived obstacle (in `obstacles`) that a confirmed track took in the
   latest message: the track's filtered state at its update, moved on by the
   motion model (motion.py: a learned residual over constant velocity, or
-  constant velocity where the model is not confident), sigma from the model's
-  held-out RMS error plus the growth of the filter's own position variance;
+  constant velocity where the model is not confident), sigma the held-out
+  tracks' error per unit speed times the track's speed (a standing obstacle's
+  disk does not grow);
 - a confirmed track missed by the latest message for at most `max_coast_s`:
   the same, from its last update (it survives dropouts of a few frames);
 - any other perceived obstacle (new: its track is still tentative, or never
@@ -92,7 +93,6 @@ class Predicted(NamedTuple):
     radius_m: float
     base_ns: int  # the time the displacements start from (a track's last update, else now)
     pred: Prediction
-    var_vv: float  # the filter's velocity variance (max over the axes): its position variance grows t^2 vv
 
 
 class PredictiveThreat:
@@ -168,8 +168,8 @@ class PredictiveThreat:
                 used.add(tr.id)
                 out.append(self._from_track(tr))
             else:
-                pred = cv_prediction_of(ob, self.horizons_s, self._sigma_cv(ob.kind))
-                out.append(Predicted(ob.id, ob.x, ob.y, ob.radius_m, now_ns, pred, 0.0))
+                pred = cv_prediction_of(ob, self.horizons_s, self._sigma_cv(ob))
+                out.append(Predicted(ob.id, ob.x, ob.y, ob.radius_m, now_ns, pred))
         for tr in tracks.tracks:
             if tr.id in used or not tr.confirmed(tr_params) or tr.stamp_ns == tracks.stamp_ns:
                 continue
@@ -182,20 +182,22 @@ class PredictiveThreat:
             pred = self.motion.predict(tr)
         else:
             pred = cv_prediction(tr, self.horizons_s)
-        return Predicted(tr.obstacle_id, tr.x.p, tr.y.p, tr.radius_m, tr.stamp_ns, pred, max(tr.x.vv, tr.y.vv))
+        return Predicted(tr.obstacle_id, tr.x.p, tr.y.p, tr.radius_m, tr.stamp_ns, pred)
 
-    def _sigma_cv(self, kind: str) -> np.ndarray:
+    def _sigma_cv(self, ob: Obstacle) -> np.ndarray:
+        """(H + 1,) constant velocity's error for an untracked obstacle at its perceived speed."""
         if self.motion is None:
-            return np.zeros(len(self.horizons_s))
-        return self.motion.sigma_cv[max(motion.kind_index(kind), 0)]
+            return np.zeros(len(self.horizons_s) + 1)
+        return self.motion.sigma_cv(motion.kind_index(ob.kind), math.sqrt(ob.vx * ob.vx + ob.vy * ob.vy))
 
     def disks_at(self, predicted: list[Predicted], times_s: np.ndarray, now_ns: int, sigmas: float) -> np.ndarray:
         """(n, len(times), 5): x, y, vx, vy, grown radius of each obstacle at now + times."""
         out = np.empty((len(predicted), len(times_s), 5))
         for i, p in enumerate(predicted):
             tau = max(now_ns - p.base_ns, 0) * NS + np.asarray(times_s, dtype=np.float64)
-            dx, dy, vx, vy, sigma_model = at_times(p.pred, self.horizons_s, tau)
-            sigma = np.sqrt(sigma_model * sigma_model + tau * tau * p.var_vv)
+            # sigma is the whole error of this prediction from this filter (the held-out tracks' error, the
+            # filter's velocity error in it): no separate growth of the filter's variance on top.
+            dx, dy, vx, vy, sigma = at_times(p.pred, self.horizons_s, tau)
             out[i, :, 0], out[i, :, 1] = p.x + dx, p.y + dy
             out[i, :, 2], out[i, :, 3] = vx, vy
             out[i, :, 4] = p.radius_m + np.minimum(sigmas * sigma, self.mp.max_growth_m)
@@ -264,9 +266,9 @@ def earliest_arrival_s(gap_m: np.ndarray, speed_mps: float, accel_mps2: float, t
 
 
 def cv_prediction_of(ob: Obstacle, horizons_s: np.ndarray, sigma_cv: np.ndarray) -> Prediction:
-    """An untracked obstacle: constant velocity from its perceived velocity."""
+    """An untracked obstacle: constant velocity from its perceived velocity; sigma_cv (H + 1,) from 0."""
     h = np.concatenate([[0.0], horizons_s])
-    return Prediction(ob.vx * h, ob.vy * h, np.concatenate([[0.0], sigma_cv]), False)
+    return Prediction(ob.vx * h, ob.vy * h, sigma_cv, False)
 
 
 def load_model(mp: ModelParams) -> MotionModel | None:

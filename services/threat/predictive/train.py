@@ -15,7 +15,8 @@
    velocity from the same tracks, ADE (mean over the horizons) and FDE (the
    last horizon) in metres; a kind whose model does not beat constant
    velocity on ADE is disabled (the service then predicts it at constant
-   velocity). The RMS errors there are the model's uncertainty.
+   velocity). The errors there, per unit of the track's speed, are the
+   model's uncertainty (`sigma_rate`: README.md, "Uncertainty").
 
 Reproducible: sums are `math.fsum` (correctly rounded, any order), the normal
 equations are solved by Gaussian elimination in Python floats, the features
@@ -185,8 +186,8 @@ def fit(train: list[Sample], horizons_s: np.ndarray) -> dict[str, np.ndarray]:
         "mean": mean,
         "scale": scale,
         "enabled": np.ones(len(KINDS), dtype=bool),
-        "sigma": np.zeros((len(KINDS), n_h)),
-        "sigma_cv": np.zeros((len(KINDS), n_h)),
+        "sigma_rate": np.zeros((len(KINDS), n_h)),
+        "sigma_rate_cv": np.zeros((len(KINDS), n_h)),
         "min_speed_mps": np.array(MIN_SPEED_MPS),
         "min_cue_mps2": np.array(MIN_CUE_MPS2),
         "z_max": np.array(Z_MAX),
@@ -240,15 +241,20 @@ def score(model: MotionModel, samples: list[Sample]) -> dict[str, Scores]:
     return out
 
 
-def _rms(values: list[float]) -> float:
-    return math.sqrt(math.fsum(v * v for v in values) / len(values)) if values else 0.0
+def _rate(errors: list[float], speeds: list[float]) -> float:
+    """The error per unit speed [s]: sqrt(sum e^2 / sum s^2), the least-squares fit of e^2 = (rate s)^2
+    (0 without samples)."""
+    den = math.fsum(s * s for s in speeds)
+    return math.sqrt(math.fsum(e * e for e in errors) / den) if errors and den > 0.0 else 0.0
 
 
 def validate(arrays: dict[str, np.ndarray], held: list[Sample]) -> tuple[dict[str, np.ndarray], dict[str, Scores]]:
-    """Enable a kind only where it beats constant velocity on the held-out tracks; their RMS errors as sigma."""
+    """Enable a kind only where it beats constant velocity on the held-out tracks; their errors per unit speed
+    (moving tracks only: a standing one's future move is not in its state) as sigma_rate."""
     trial = MotionModel(arrays)
     em, ec, used = errors(trial, held)
-    enabled, sigma, sigma_cv = arrays["enabled"].copy(), arrays["sigma"].copy(), arrays["sigma_cv"].copy()
+    speed = [math.sqrt(s.track.x.v * s.track.x.v + s.track.y.v * s.track.y.v) for s in held]
+    enabled, rate, rate_cv = arrays["enabled"].copy(), arrays["sigma_rate"].copy(), arrays["sigma_rate_cv"].copy()
     for k, kind in enumerate(KINDS):
         idx = [i for i, s in enumerate(held) if s.track.kind == kind]
         if not idx:
@@ -257,12 +263,14 @@ def validate(arrays: dict[str, np.ndarray], held: list[Sample]) -> tuple[dict[st
         ade_m = math.fsum(float(v) for i in idx for v in em[i])
         ade_c = math.fsum(float(v) for i in idx for v in ec[i])
         enabled[k] = ade_m < ade_c
-        learned = [i for i in idx if used[i]]
-        fallback = [i for i in idx if not used[i]] or idx
+        moving = [i for i in idx if speed[i] >= MIN_SPEED_MPS]
+        learned = [i for i in moving if used[i]]
+        fallback = [i for i in moving if not used[i]] or moving
         for j in range(em.shape[1]):
-            sigma[k, j] = _rms([float(em[i, j]) for i in learned]) if learned else _rms([float(ec[i, j]) for i in idx])
-            sigma_cv[k, j] = _rms([float(ec[i, j]) for i in fallback])
-    out = dict(arrays, enabled=enabled, sigma=sigma, sigma_cv=sigma_cv)
+            rate[k, j] = (_rate([float(em[i, j]) for i in learned], [speed[i] for i in learned]) if learned
+                          else _rate([float(ec[i, j]) for i in moving], [speed[i] for i in moving]))
+            rate_cv[k, j] = _rate([float(ec[i, j]) for i in fallback], [speed[i] for i in fallback])
+    out = dict(arrays, enabled=enabled, sigma_rate=rate, sigma_rate_cv=rate_cv)
     model = MotionModel(out)
     scores = score(model, held)
     for key, name in (("ade_model", "val_ade_model"), ("ade_cv", "val_ade_cv"), ("fde_model", "val_fde_model"),
