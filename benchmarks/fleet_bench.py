@@ -2,7 +2,7 @@
 
 The real services, one process each serving every vehicle (fleet mode, a repeated `--vehicle`), launched
 through `deploy.launcher.Deployment` as `deploy/descriptors/fleet.toml` runs them (the safety loop at
-real-time priority, the recorder in the background), on a generated fleet scenario: one straight lane per
+real-time priority, the recorder in the background without Foxglove viz topics), on a generated fleet scenario: one straight lane per
 vehicle, long enough to outlast the run, each vehicle with `--obstacles` pedestrians of its own walking
 along beside it, and its neighbours in view. Every mission starts at once (`--autostart`); once every
 vehicle's planner is driving, the bench measures for `--duration` seconds:
@@ -171,14 +171,15 @@ def fleet_scenario(vehicles: list[str], duration_s: float, obstacles: int) -> st
 SERVICES = ("recorder", "vehicle_sim", "threat", "global_planner", "local_planner", "mission_manager")
 
 
+FLEET_VIZ_HZ = 0.0  # the recorder's --viz-hz in deploy/descriptors/fleet.toml (docs/deploy.md, "Fleets")
+
+
 def fleet_descriptor(vehicles: list[str], scenario: Path, services: tuple[str, ...] = SERVICES,
-                     recorder_params: Path | None = None) -> str:
+                     viz_hz: float = FLEET_VIZ_HZ) -> str:
     """A descriptor as deploy/descriptors/fleet.toml, one process per service for every vehicle; the
-    mission manager starts each vehicle's mission itself."""
+    mission manager starts each vehicle's mission itself; the recorder at `viz_hz` (fleet.toml's: none)."""
     extra = {"threat": "start_timeout_s = 120.0", "local_planner": "start_timeout_s = 180.0",
-             "mission_manager": 'args = ["--autostart"]'}
-    if recorder_params is not None:
-        extra["recorder"] = f"args = {json.dumps(['--params', str(recorder_params)])}"
+             "mission_manager": 'args = ["--autostart"]', "recorder": f'args = ["--viz-hz", "{viz_hz:g}"]'}
     scheduling = {"recorder": "background", "vehicle_sim": "realtime", "threat": "realtime",
                   "local_planner": "realtime"}
     lines = [f"vehicles = {json.dumps(vehicles)}", f"scenario = {json.dumps(str(scenario))}", 'name = "fleet_bench"',
@@ -295,11 +296,8 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     scenario = workdir / "fleet_bench.toml"
     scenario.write_text(fleet_scenario(vehicles, duration_s, obstacles))
     desc_path = workdir / "fleet_bench_descriptor.toml"
-    recorder_params = None
-    if viz_hz is not None:  # the recorder's Foxglove viz rate (services/recorder/README.md)
-        recorder_params = workdir / "recorder.toml"
-        recorder_params.write_text(f"viz_rate_hz = {viz_hz!r}\n")
-    desc_path.write_text(fleet_descriptor(vehicles, scenario, services, recorder_params))
+    viz_hz = FLEET_VIZ_HZ if viz_hz is None else viz_hz  # the recorder's Foxglove viz rate (services/recorder)
+    desc_path.write_text(fleet_descriptor(vehicles, scenario, services, viz_hz))
 
     def started(name: str, event: str, s: float) -> None:
         progress(f"  {event:8s} {name}" + (f" ({s:.1f} s)" if event == "alive" else ""))
@@ -366,7 +364,7 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     left_out = [f"--without {s}" for s in SERVICES if s not in services]
     result["command"] = " ".join(["steerstack bench fleet", f"--vehicles {n_vehicles}", f"--duration {duration_s:g}",
                                   f"--obstacles {obstacles}", *left_out,
-                                  *([f"--viz-hz {viz_hz:g}"] if viz_hz is not None else [])])
+                                  *([f"--viz-hz {viz_hz:g}"] if viz_hz != FLEET_VIZ_HZ else [])])
     result["services_report"] = analyse(got.samples, vehicles, start_ns, end_ns, dep, services)
     result["perceived_obstacles"] = perceived(got.samples)
     return result
@@ -474,8 +472,8 @@ def main(argv: list[str] | None = None) -> int:
                         "obstacles in its perception)")
     p.add_argument("--without", action="append", default=[], choices=["recorder"],
                    help="leave the recorder out (every other service is needed to drive)")
-    p.add_argument("--viz-hz", type=float, help="the recorder's viz_rate_hz (default: its own, 10 per vehicle and "
-                                                 "topic; 0: no Foxglove viz topics)")
+    p.add_argument("--viz-hz", type=float, help="the recorder's Foxglove viz messages per vehicle and topic (default "
+                                                 "fleet.toml's, 0: none; 10 is a single vehicle's default)")
     p.add_argument("--keep", type=Path, help="keep the run's files (logs, recording) in this directory")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)

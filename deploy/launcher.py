@@ -357,10 +357,8 @@ class Deployment:
             or ["--mode", self.descriptor.bus.mode]
         router = local_endpoint(self.router_endpoints[on.name]) if on is not None else self.router_endpoint
         args += ["--connect", router, *mode, "--lease-ms", str(self.descriptor.bus.lease_ms)]
-        # The recorder reads one profile and one mission off its scenario, which a fleet scenario does not have
-        # (each vehicle's are in its view): until it reads the views, it records a fleet run without it.
         recorder = proc.module_name == "services.recorder"  # whatever service name it answers to
-        if self.scenario is not None and not (self.scenario.fleet and recorder):
+        if self.scenario is not None:  # a fleet scenario too: each service reads its vehicles' views
             args += ["--scenario", self.scenario.source]
         if recorder:
             out = self.mcap_path if on is None else self.mcap_path.with_name(f"{self.run}-{name}.mcap")

@@ -77,8 +77,23 @@ def git_describe() -> str:
 
 def run_parameters(sc: Scenario) -> dict[str, str]:
     """What the scenario itself fixes, as JSON text (MCAP metadata values are strings): the vehicle profile
-    and the mission context. A service's own configuration is on the wire, recorded with the traffic."""
-    return {"vehicle_profile": msgspec.json.encode(sc.vehicle_profile()).decode(), "mission_context": sc.mission.context}
+    and the mission context; a fleet scenario's per vehicle, `vehicle_profiles` and `mission_contexts`, JSON
+    objects by vehicle id. A service's own configuration is on the wire, recorded with the traffic."""
+    if not sc.fleet:
+        return {"vehicle_profile": msgspec.json.encode(sc.vehicle_profile()).decode(),
+                "mission_context": sc.mission.context}
+    views = {v: sc.for_vehicle(v) for v in sc.vehicle_ids()}
+    return {"vehicle_profiles": msgspec.json.encode({v: view.vehicle_profile() for v, view in views.items()}).decode(),
+            "mission_contexts": msgspec.json.encode({v: view.mission.context for v, view in views.items()}).decode()}
+
+
+def footprints(sc: Scenario) -> tuple[FootprintBox, dict[str, FootprintBox]]:
+    """The viz footprint until a vehicle's PlannerConfig names its own: the scenario's profile, or with a fleet
+    each vehicle's (and the first one's for a vehicle the fleet does not name)."""
+    if not sc.fleet:
+        return FootprintBox.of(sc.vehicle_profile()), {}
+    by_vehicle = {v: FootprintBox.of(sc.for_vehicle(v).vehicle_profile()) for v in sc.vehicle_ids()}
+    return next(iter(by_vehicle.values())), by_vehicle
 
 
 class RecorderService:
@@ -168,9 +183,12 @@ def build(bus: Bus, args: argparse.Namespace, params: RecorderServiceParams) -> 
         scenario_path=sc.source if sc is not None else "",
         git_describe=git_describe(),
     )
+    viz_hz = params.viz_rate_hz if args.viz_hz is None else args.viz_hz
+    if not 0.0 <= viz_hz <= 100.0:
+        raise ConfigError(f"--viz-hz {viz_hz!r}: must be in [0, 100] Hz (0: no viz topics)")
     visualizer = None
-    if params.viz_rate_hz:
-        visualizer = Visualizer(FootprintBox.of(sc.vehicle_profile()) if sc else DEFAULT_FOOTPRINT,
-                                max_rate_hz=params.viz_rate_hz)
+    if viz_hz:
+        default, by_vehicle = footprints(sc) if sc is not None else (DEFAULT_FOOTPRINT, {})
+        visualizer = Visualizer(default, max_rate_hz=viz_hz, footprints=by_vehicle)
     parameters = run_parameters(sc) if sc is not None else {}
     return RecorderService(bus, Recorder(out, info, params.recorder(), parameters=parameters, visualizer=visualizer))

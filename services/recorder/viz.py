@@ -20,8 +20,9 @@ grid's row 0 is the south edge, and the pose (identity orientation) is the
 south-west corner (center_x - cols*r/2, center_y - rows*r/2).
 
 Everything is in frame `map` (ENU), stamped with the receive time. The
-footprint is the one given, until the vehicle's PlannerConfig (its vehicle
-profile) names its own. `Visualizer` is pure: raw samples in, SDK messages
+footprint is the one given for the vehicle (a fleet scenario's profile), else
+the default one, until the vehicle's PlannerConfig (its vehicle profile) names
+its own. `Visualizer` is pure: raw samples in, SDK messages
 out, at most `max_rate_hz` per vehicle and topic; no Zenoh here.
 """
 
@@ -152,10 +153,12 @@ def _decode(key: str, payload: bytes, type_: type[msgspec.Struct]) -> msgspec.St
 class Visualizer:
     """Raw samples in (`observe`), Foxglove messages out, at most `max_rate_hz` per vehicle and topic."""
 
-    def __init__(self, footprint: FootprintBox = DEFAULT_FOOTPRINT, max_rate_hz: float = 10.0) -> None:
+    def __init__(self, footprint: FootprintBox = DEFAULT_FOOTPRINT, max_rate_hz: float = 10.0,
+                 footprints: dict[str, FootprintBox] | None = None) -> None:
         if not 0.0 < max_rate_hz <= 100.0:
             raise ValueError(f"max_rate_hz={max_rate_hz} must be in (0, 100]")
-        self.footprint = footprint
+        self.footprint = footprint  # a vehicle's until its PlannerConfig names its own
+        self.footprints = dict(footprints or {})  # by vehicle, before `footprint` (a fleet scenario's profiles)
         self.min_interval_ns = round(1e9 / max_rate_hz)
         self._vehicles: dict[str, _VehicleViz] = {}
 
@@ -177,7 +180,7 @@ class Visualizer:
         entry = _INPUTS.get((service, topic))
         if entry is not None:
             if v is None:
-                v = self._vehicles[vehicle] = _VehicleViz(self.footprint)
+                v = self._vehicles[vehicle] = _VehicleViz(self.footprints.get(vehicle, self.footprint))
             v.pending[entry[0]] = (key, payload)
         if v is None:
             return []

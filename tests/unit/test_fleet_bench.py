@@ -4,10 +4,12 @@ missed cycle); the world and descriptor it generates load. No timing is asserted
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
 from benchmarks.fleet_bench import (
+    FLEET_VIZ_HZ,
     cpu_share,
     fleet_descriptor,
     fleet_scenario,
@@ -134,10 +136,16 @@ def test_the_generated_world_and_descriptor_load(tmp_path):
     assert all(desc.vehicles_of(p) == vehicles for p in desc.process)
     (mm,) = [p for p in desc.process if p.name == "mission_manager"]
     assert mm.args == ["--autostart"]
-    params = tmp_path / "recorder.toml"
-    desc_path.write_text(fleet_descriptor(vehicles, path, ("recorder", "threat"), recorder_params=params))
+    assert [p.args for p in desc.process if p.name == "recorder"] == [["--viz-hz", "0"]]  # as fleet.toml
+    desc_path.write_text(fleet_descriptor(vehicles, path, ("recorder", "threat"), viz_hz=2.5))
     assert [(p.name, p.args, p.scheduling) for p in load_descriptor(desc_path).process] == [
-        ("recorder", ["--params", str(params)], "background"), ("threat", [], "realtime")]
+        ("recorder", ["--viz-hz", "2.5"], "background"), ("threat", [], "realtime")]
+
+
+def test_the_bench_records_as_the_shipped_fleet_descriptor_does():
+    shipped = load_descriptor(Path(__file__).resolve().parents[2] / "deploy" / "descriptors" / "fleet.toml")
+    (recorder,) = [p for p in shipped.process if p.name == "recorder"]
+    assert recorder.args == ["--viz-hz", f"{FLEET_VIZ_HZ:g}"]
 
 
 def test_the_loops_own_count_of_missed_slots():

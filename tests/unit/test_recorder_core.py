@@ -24,7 +24,7 @@ from services.recorder.core import (
 )
 from recording.readback import read_messages
 from services.recorder.viz import FootprintBox, Visualizer
-from tests.recorder_helpers import decode_protobuf, validate_recording
+from tests.recorder_helpers import decode_protobuf, decode_viz, validate_recording
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -224,6 +224,33 @@ def test_run_parameters_are_the_scenarios_and_need_no_planner_code():
     assert params["mission_context"] == sc.mission.context
     assert software_version() == "0.1.0"
     assert isinstance(git_describe(), str)  # "" outside a checkout, never an error
+
+
+def test_a_fleet_scenarios_parameters_and_footprints_are_each_vehicles():
+    from common.scenario import load_scenario
+    from services.recorder.service import footprints, run_parameters
+
+    sc = load_scenario("fleet_yard")
+    vehicles = sc.vehicle_ids()
+    params = run_parameters(sc)
+    assert set(params) == {"vehicle_profiles", "mission_contexts"}
+    profiles, contexts = json.loads(params["vehicle_profiles"]), json.loads(params["mission_contexts"])
+    assert list(profiles) == list(contexts) == vehicles
+    for v in vehicles:
+        view = sc.for_vehicle(v)
+        assert profiles[v]["name"] == view.vehicle_profile().name and contexts[v] == view.mission.context
+    assert len({p["name"] for p in profiles.values()}) == 2  # a tractor and a utility truck
+    default, by_vehicle = footprints(sc)
+    assert list(by_vehicle) == vehicles and default == by_vehicle[vehicles[0]]
+    assert by_vehicle[vehicles[0]] != by_vehicle[vehicles[1]]
+    # the viz draws each vehicle with its own until its PlannerConfig names one, the default for any other
+    box_a, box_b = FootprintBox(3.0, 1.5, 0.5), FootprintBox(5.0, 2.0, 1.0)
+    visualizer = Visualizer(box_a, footprints={"b": box_b})
+    state = lambda v: VehicleState(Header(v, 0, 0), 0.0, 0.0, 0.0, 0.0, 0.0)  # noqa: E731
+    for v, box in (("a", box_a), ("b", box_b), ("c", box_a)):
+        (msg,) = visualizer.observe(keys.STATE.for_vehicle(v), schemas.encode(state(v)), 0)
+        cube = next(e for e in decode_viz(msg.message).entities if e.id == "footprint").cubes[0]
+        assert (cube.size.x, cube.size.y) == pytest.approx((box.length_m, box.width_m))
 
 
 def test_the_recorder_imports_no_planner_or_threat_code():
