@@ -98,8 +98,10 @@ def blockage_ahead(pp: PreparedPath, pointer: int, x: float, y: float, tile: Til
     shown = (cols * res / 2.0 - reach, rows * res / 2.0 - reach)
     sweep = (tile, index, fp, _side_offsets(corridor_half_width_m, res))
     s_coarse = s_vehicle + step * np.arange(1, n_coarse + 1)
-    # The index's window: every shifted footprint of the coarse poses, and of the fine ones between them.
-    k, bx, by = _first_blocked(s_coarse, route, shown, *sweep, index_reach=reach + step)
+    # The index's window: the footprints of the coarse poses, and of the fine ones between them (shifted by the
+    # corridor too once one is blocked on the route).
+    k, bx, by = _first_blocked(s_coarse, route, shown, *sweep, index_reach=fp.reach + res + step,
+                               corridor_m=corridor_half_width_m)
     if k < 0:
         return None
     # Refine between the last passable pose (or the vehicle) and the first blocked one, a cell apart; the
@@ -125,13 +127,15 @@ def along_track(pp: PreparedPath, pointer: int, x: float, y: float) -> float:
 
 
 def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], tile: TileIn,
-                   index: kernels.TileIndex, fp: Footprint, offsets: np.ndarray,
-                   index_reach: float = 0.0) -> tuple[int, float, float]:
+                   index: kernels.TileIndex, fp: Footprint, offsets: np.ndarray, index_reach: float = 0.0,
+                   corridor_m: float = 0.0) -> tuple[int, float, float]:
     """The first of the route poses at arcs s_q that is not passable (the footprint, shifted sideways by some
     offset, touches a cell >= 1.0 at every offset), and its route point; (-1, nan, nan) if none is. Poses past
     the first the tile does not show (`shown`: how far from the tile centre a pose may lie) are not checked.
     With `index_reach` > 0 frame 0 of `index` is first built over the window within that reach of the route
-    poses; else the window built before serves (the refinement's poses lie between the coarse ones).
+    poses, and within `corridor_m` more before their shifted footprints are swept; else the window built before
+    serves (the refinement's poses lie between the coarse ones). A cell outside the window is read from the tile,
+    so the window saves time and changes nothing else.
 
     The route itself first, every pose in one sweep: on a clear route that is all (the usual cycle). Then
     every offset of the poses blocked on it, a few poses at a time in order along the route."""
@@ -144,6 +148,9 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
         kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], index_reach, cx, cy, res, index.sat, index.row_max,
                              index.box)
     blocked = np.flatnonzero(~_free(tx[:n], ty[:n], tc[:n], ts[:n], tile, index, fp))
+    if index_reach > 0.0 and blocked.shape[0] > 0 and corridor_m > 0.0:
+        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], index_reach + corridor_m, cx, cy, res, index.sat,
+                             index.row_max, index.box)
     n_off = offsets.shape[0]
     for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
         poses = blocked[lo : lo + POSES_PER_ROUND]

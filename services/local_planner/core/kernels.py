@@ -27,9 +27,9 @@ window is read from the tile itself, so any window gives the same bits (the wind
 Exact shortcut: the index also holds a summed-area table of the window's
 non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
 footprint centre, so every cell it reads is in the pixel window of that disk
-(plus one cell of margin for rounding). When that window is inside the indexed window and
-holds no non-free cell, c_k = 0.0 without the row sweep; any other case runs
-it, so results equal the full sweep bit for bit.
+(plus one cell of margin for rounding), and in that of the body's own bounding box (plus one cell), the
+tighter one near an obstacle: when either window is inside the indexed window and holds no non-free cell,
+c_k = 0.0 without the row sweep; any other case runs it, so results equal the full sweep bit for bit.
 
 A tile is a stack of frames (a time-indexed tile, core/frames.py; a one-frame tile is a stack of one), each
 frame with its own table and integral over the same window (`TileIndex`), and `sweep_candidates` reads
@@ -280,12 +280,13 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _body_cost(stack, row_max, sat, f, box, level_of, u0, v0, u1, v1, u2, v2, u3,
+def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3,
                v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell of frame f the convex quadrilateral (pixel coordinates, corners in order)
     covers; cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's
     extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): from the
-    index inside its window, from the tile outside it."""
+    index inside its window, from the tile outside it (`inside`: every row interval is in the window and the
+    tile, known before)."""
     rows = stack.shape[1]
     cols = stack.shape[2]
     br0 = box[0]
@@ -315,11 +316,18 @@ def _body_cost(stack, row_max, sat, f, box, level_of, u0, v0, u1, v1, u2, v2, u3
         lo, hi = _corner_in_row(u1, v1, r, lo, hi)
         lo, hi = _corner_in_row(u2, v2, r, lo, hi)
         lo, hi = _corner_in_row(u3, v3, r, lo, hi)
+        c0 = int(math.floor(lo))
+        c1 = int(math.floor(hi))
+        if inside:
+            q = r - br0
+            if c0 <= c1 and sat[f, q + 1, nc] != sat[f, q, nc]:
+                v = _interval_max(row_max, f, rows, level_of, q, c0 - bc0, c1 - bc0)
+                if v > c_k:
+                    c_k = v
+            continue
         if r < 0 or r >= rows:
             c_k = max(c_k, 1.0)  # off the tile: unknown is not free
             continue
-        c0 = int(math.floor(lo))
-        c1 = int(math.floor(hi))
         if c0 < 0 or c1 >= cols:
             c_k = max(c_k, 1.0)
             c0 = max(c0, 0)
@@ -485,6 +493,32 @@ def sweep_candidates(  # pragma: no cover - compiled
                     busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
                     if busy == 0:
                         c_k = 0.0
+            inside = False
+            if c_k < 0.0:
+                # The window of the body's own bounding box, from its corners' pixel coordinates by a product (a
+                # cell of margin again): every cell the body reads lies in it. Inside the indexed window it may
+                # be free where the disk's is not, and the row sweep then needs no check of its own.
+                ua = (x + cpsi * x_lo - spsi * y_lo - tile_cx + half_w) * inv_res
+                ub = (x + cpsi * x_hi - spsi * y_lo - tile_cx + half_w) * inv_res
+                uc = (x + cpsi * x_hi - spsi * y_hi - tile_cx + half_w) * inv_res
+                ud = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) * inv_res
+                va = (half_h - (y + spsi * x_lo + cpsi * y_lo - tile_cy)) * inv_res
+                vb = (half_h - (y + spsi * x_hi + cpsi * y_lo - tile_cy)) * inv_res
+                vc = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) * inv_res
+                vd = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) * inv_res
+                c0 = int(math.floor(min(min(ua, ub), min(uc, ud)))) - 1
+                c1 = int(math.floor(max(max(ua, ub), max(uc, ud)))) + 1
+                r0 = int(math.floor(min(min(va, vb), min(vc, vd)))) - 1
+                r1 = int(math.floor(max(max(va, vb), max(vc, vd)))) + 1
+                inside = c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1
+                if inside and use_shortcut:
+                    q0 = r0 - br0
+                    q1 = r1 - br0 + 1
+                    a0 = c0 - bc0
+                    a1 = c1 - bc0 + 1
+                    busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
+                    if busy == 0:
+                        c_k = 0.0
             if c_k < 0.0:
                 # The body's corners in pixel coordinates (VI-A without the floor), in order round it.
                 u0 = (x + cpsi * x_lo - spsi * y_lo - tile_cx + half_w) / res
@@ -495,7 +529,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(tiles, row_max, sat, f, box, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                c_k = _body_cost(tiles, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
