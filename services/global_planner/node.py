@@ -17,7 +17,7 @@ from common.clock import Stamper, now_ns
 from common.schemas import GlobalPath, PlanReply, PlanRequest
 from common.vehicle import VehicleProfile
 from services.global_planner.core import PlannerParams, RouteRevisions, plan, to_global_path
-from services.global_planner.strategies import hybrid_astar
+from services.global_planner.strategies import hybrid_astar, registry
 from services.global_planner.world_view import PlannerWorld
 
 
@@ -35,6 +35,7 @@ class GlobalPlannerNode:
         self.revisions = RouteRevisions()
         self.stamper = Stamper(vehicle, clock)
         self.latest: GlobalPath | None = None
+        registry.strategies()  # discovered (entry points, imports) at start, not in the first plan
         if world is not None:  # the search's kernels compiled (or loaded from numba's disk cache) now, not in a plan
             hybrid_astar.warm_up()
 
