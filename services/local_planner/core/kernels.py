@@ -470,14 +470,20 @@ def sweep_candidates(  # pragma: no cover - compiled
         i_max = 0
         c_sum = 0.0
         status = STATUS_FEASIBLE
+        c_k = -1.0
         for k in range(n_steps):
             f = step_frame[k]
             x = traj_x[i, k + 1]
             y = traj_y[i, k + 1]
             cpsi = traj_cos[i, k + 1]
             spsi = traj_sin[i, k + 1]
-            c_k = -1.0
-            if use_shortcut:
+            # The pose of the point before in the same frame (a rollout at rest repeats it to the end of the
+            # profile): the same cells, the same c_k.
+            same = (k > 0 and x == traj_x[i, k] and y == traj_y[i, k] and cpsi == traj_cos[i, k]
+                    and spsi == traj_sin[i, k] and f == step_frame[k - 1])
+            if not same:
+                c_k = -1.0
+            if use_shortcut and not same:
                 wx = x + cpsi * fp_cx - spsi * fp_cy
                 wy = y + spsi * fp_cx + cpsi * fp_cy
                 # A product for a quotient: the window's cell of margin covers the rounding.
@@ -494,7 +500,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                     if busy == 0:
                         c_k = 0.0
             inside = False
-            if c_k < 0.0:
+            if c_k < 0.0 and not same:
                 # The window of the body's own bounding box, from its corners' pixel coordinates by a product (a
                 # cell of margin again): every cell the body reads lies in it. Inside the indexed window it may
                 # be free where the disk's is not, and the row sweep then needs no check of its own.
