@@ -554,7 +554,7 @@ class _Leg(_Checks):
         theta_list = thetas.tolist()
         cos_t = np.array([math.cos(t) for t in theta_list])  # the heuristic's headings, as math.cos gives them
         sin_t = np.array([math.sin(t) for t in theta_list])
-        search = lattice_search.Search(n_nodes=1 + len(prims) * (self.cap + 1), cap=self.cap)
+        search = lattice_search.Search(n_nodes=1 + len(prims) * (self.cap + 1))
         search.start(self.start[0], self.start[1], 0)
         args = (sc, c.proximity, cent_x, cent_y, np.ascontiguousarray(rel[:, :, 0]),
                 np.ascontiguousarray(rel[:, :, 1]), np.ascontiguousarray(self.avoid),

@@ -25,7 +25,7 @@ import math
 import numba
 import numpy as np
 
-DONE, ANALYTIC, TIME, CAP, EXHAUSTED = 0, 1, 2, 3, 4
+ANALYTIC, TIME, CAP, EXHAUSTED = 1, 2, 3, 4
 
 # state (int64) slots
 S_EXPANDED, S_COUNTER, S_NODES, S_HEAP, S_PHASE, S_NODE, S_SKIPPED = range(7)
@@ -345,7 +345,7 @@ def expand(state, sc, heap_f, heap_c, heap_n, xs, ys, bins, dirs, curvs, g_of, p
 def warm_up() -> None:
     """Compile (or load from the disk cache) the kernel at start, so no plan pays for it."""
     rs_length(1.0, 0.5, 0.3)
-    search = Search(n_nodes=8, cap=1)
+    search = Search(n_nodes=8)
     proximity = np.zeros((4, 4))
     shape3 = (1, 1, 1)
     sc = np.ones(N_SCALARS)
@@ -360,8 +360,8 @@ def warm_up() -> None:
 class Search:
     """The arrays of one search (nodes, heap, duplicate table) and its state between pauses."""
 
-    def __init__(self, n_nodes: int, cap: int) -> None:
-        self.cap = cap
+    def __init__(self, n_nodes: int) -> None:
+        """`n_nodes`: room for every node the search may push (1 + primitives x (its cap + 1))."""
         self.state = np.zeros(N_STATE, np.int64)
         self.heap_f, self.heap_c, self.heap_n = np.empty(n_nodes), np.empty(n_nodes, np.int64), \
             np.empty(n_nodes, np.int64)
