@@ -1,5 +1,5 @@
-"""Compiled per-cycle work around the stage 5-6 kernels: the speed profile, the reference on the path, the
-route poses of the blockage search, the route corridor and the cost terms.
+"""Compiled per-cycle work around the stage 5-6 kernels: the lookahead goal's walk, the speed profile, the
+reference on the path, the route poses of the blockage search, the route corridor and the cost terms.
 
 The numba boundary of docs/style.md, 3: contiguous arrays and scalars in, preallocated outputs, no Structs,
 no logging; `cache=True` and `nogil=True` (the e-brake callback runs in the same process), and `warm_up()`
@@ -79,6 +79,51 @@ def speed_profile(speed0, accel, v_goal, dt, lookahead_m, max_steps, out_v):  # 
             return k
         arc += abs(out_v[k]) * dt
     return max_steps
+
+
+@nb.njit(cache=True, nogil=True)
+def eligible(gx, gy, x, y, travel_heading, half_angle):  # pragma: no cover - compiled
+    """A goal candidate (gx, gy) lies within +-half_angle of the direction of travel from (x, y), or at it."""
+    dx = gx - x
+    dy = gy - y
+    if dx == 0.0 and dy == 0.0:
+        return True
+    rel = math.atan2(dy, dx) - travel_heading
+    rel = math.atan2(math.sin(rel), math.cos(rel))
+    return abs(rel) <= half_angle
+
+
+@nb.njit(cache=True, nogil=True)
+def lookahead_walk(  # pragma: no cover - compiled
+    s, px, py, limits,              # the path's arc, positions and curvature speed limits (whole path)
+    pointer, end,                   # the nearest-point pointer and its segment's last waypoint
+    x, y, travel_heading, lookahead_m, half_angle,
+):
+    """Stage 2's goal walk (core/lookahead.py): (gx, gy, i, v_target), the goal point, the waypoint it lies on
+    or after, and the least speed limit from the pointer to the waypoint after it."""
+    target = s[pointer] + lookahead_m
+    j = pointer  # np.searchsorted(s[pointer:end + 1], target, side="left") + pointer
+    while j <= end and s[j] < target:
+        j += 1
+    if j <= end and j > pointer:
+        seg = s[j] - s[j - 1]
+        frac = (target - s[j - 1]) / seg if seg > 0.0 else 1.0
+        gx = px[j - 1] + frac * (px[j] - px[j - 1])
+        gy = py[j - 1] + frac * (py[j] - py[j - 1])
+        if eligible(gx, gy, x, y, travel_heading, half_angle):
+            v_target = limits[pointer]
+            for m in range(pointer + 1, j + 1):
+                v_target = min(v_target, limits[m])
+            return gx, gy, j - 1, v_target
+        k = j
+    else:
+        k = min(max(j, pointer), end)
+    while k < end and not eligible(px[k], py[k], x, y, travel_heading, half_angle):
+        k += 1
+    v_target = limits[pointer]
+    for m in range(pointer + 1, k + 1):
+        v_target = min(v_target, limits[m])
+    return px[k], py[k], k, v_target
 
 
 @nb.njit(cache=True, nogil=True)
@@ -271,6 +316,7 @@ def warm_up() -> None:
     """Compile (or load from the disk cache) every kernel here for the types the cycle passes."""
     v = np.ones(3)
     speed_profile(0.5, 0.5, 1.0, 0.1, 1.0, 2, np.empty(3))
+    lookahead_walk(np.array([0.0, 1.0, 2.0]), v, v, v, 0, 2, 0.0, 0.0, 0.0, 1.5, 2.0)
     s = np.array([0.0, 1.0])
     reference_points(v, 0.1, 2, 1.0, 0.0, s, s, s, s, s, 0.5, *(np.empty(3) for _ in range(6)))
     tracks = [np.empty((2, 2)) for _ in range(4)]
