@@ -6,13 +6,16 @@ hands perception messages to the node as they arrive, runs the node's cycle
 at 10 Hz and publishes what it returns. The e-brake flag has its own express
 publisher, fed by the node the moment the latched flag changes.
 
-The loop shares the interpreter with one subscriber thread per key (Zenoh runs
-each callback subscriber on its own thread: two per vehicle, about 1,200
-messages a second at 20 vehicles), so the switch interval is shortened to
-SWITCH_INTERVAL_S as the local planner's is (docs/design.md, "Emergency
-brake"): the loop waits for the GIL at most that long behind a callback, not
-the interpreter's default 5 ms, each time it hands it over (README.md, "Fleet
-mode").
+Zenoh runs each callback subscriber on a thread of its own. Serving one vehicle
+the shell subscribes to that vehicle's two keys; serving several (fleet mode) it
+subscribes once per topic for every vehicle (`fleet/*/localization/state`,
+`fleet/*/perception/obstacles`) and hands each message to its vehicle: two
+threads, not two per vehicle woken together by every burst of the simulator's
+20 states (README.md, "Fleet mode"). The loop shares the interpreter with them,
+about 1,200 messages a second at 20 vehicles, so the switch interval is shortened
+to SWITCH_INTERVAL_S as the local planner's is (docs/design.md, "Emergency
+brake"): the loop waits for the GIL at most that long behind a callback, not the
+interpreter's default 5 ms, each time it hands it over.
 """
 
 from __future__ import annotations
@@ -36,6 +39,11 @@ from services.threat.node import ThreatNode
 
 NAME = "threat"
 SWITCH_INTERVAL_S = 0.0005  # the interpreter's GIL switch interval in this process (default 0.005)
+
+
+def every_vehicle(topic: keys.Topic) -> str:
+    """The key expression of `topic` for every vehicle, `fleet/*/{service}/{topic}`."""
+    return f"{keys.ROOT}/*/{topic.service}/{topic.topic}"
 
 
 class VehicleThreat:
@@ -101,13 +109,29 @@ class ThreatService:
             model = vt.node.model
             vt.log.info("threat_model", implementation=model.name, version=model.version, frames=model.frames,
                         model_sha256=model.model_sha256[:12])
-        for vid, vt in self.vehicles.items():
+        if len(self.vehicles) == 1:  # one vehicle (a vehicle's own computer): its keys, nothing else crosses a link
+            (vid, vt), = self.vehicles.items()
             self.bus.subscribe(keys.STATE.for_vehicle(vid), VehicleState, vt.on_state)
             self.bus.subscribe(keys.OBSTACLES.for_vehicle(vid), PerceivedObstacles, vt.on_obstacles)
+        else:  # fleet mode: one subscriber (one thread) per topic for every vehicle, not two per vehicle
+            self.bus.subscribe(every_vehicle(keys.STATE), VehicleState, self._on_state)
+            self.bus.subscribe(every_vehicle(keys.OBSTACLES), PerceivedObstacles, self._on_obstacles)
         self._loop.start()
 
     def stop(self) -> None:
         self._loop.stop()
+
+    # The decode has checked that the header's vehicle is the key's (common/wire.py); another process's vehicle
+    # is not ours to assess.
+    def _on_state(self, msg: VehicleState) -> None:
+        vt = self.vehicles.get(msg.header.vehicle)
+        if vt is not None:
+            vt.on_state(msg)
+
+    def _on_obstacles(self, msg: PerceivedObstacles) -> None:
+        vt = self.vehicles.get(msg.header.vehicle)
+        if vt is not None:
+            vt.on_obstacles(msg)
 
     def _tick(self, i: int) -> None:
         config_due = (i + 1) % max(1, round(self._rate_hz)) == 0  # 1 Hz after the one at start (late joiners)
