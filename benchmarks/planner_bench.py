@@ -34,8 +34,10 @@ lookups). It is a measuring stick, not product code. The ratios printed are
 cycle p50 / reference p50 and cycle p99 / reference p50; the targets they are
 read against are in benchmarks/README.md. The cycles this thread was
 preempted in are also left out in a second line (on a shared machine the
-tail is the scheduler's). Figures depend on the machine and its load; the
-tests assert none of them.
+tail is the scheduler's), and a third line gives each cycle's and each
+reference run's CPU time on this thread (`time.thread_time_ns`, read outside
+the wall-clock window: what the code cost, whatever else ran on the core).
+Figures depend on the machine and its load; the tests assert none of them.
 """
 
 from __future__ import annotations
@@ -302,19 +304,26 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
             reference.run()
     stage = np.empty((cycles, 7), np.int64)
     total = np.empty(cycles, np.int64)
+    cpu = np.empty(cycles, np.int64)
     ref = np.empty(cycles, np.int64)
+    ref_cpu = np.empty(cycles, np.int64)
     preempted = np.zeros(cycles, bool)
     for i in range(cycles):
         switches = preemptions()
+        c0 = time.thread_time_ns()
         t0 = time.perf_counter_ns()
         out, _ = planner.step(state, inputs)
         t1 = time.perf_counter_ns()
+        c1 = time.thread_time_ns()
         preempted[i] = preemptions() != switches
         total[i] = t1 - t0
+        cpu[i] = c1 - c0
         stage[i] = out.diagnostics.stage_ns
         if reference is not None:
+            t1 = time.perf_counter_ns()
             reference.run()
             ref[i] = time.perf_counter_ns() - t1
+            ref_cpu[i] = time.thread_time_ns() - c1
     d = out.diagnostics
     v, res = case.params.vehicle, inputs.tile.resolution_m
     result = {
@@ -333,15 +342,19 @@ def run(case: Case, cycles: int, reference: Reference | None = None) -> dict:
         # On a shared machine p99 is the scheduler's as much as the code's: the cycles without a preemption apart.
         "preempted_cycles": int(preempted.sum()),
         "cycle_unpreempted": percentiles(total[~preempted]) if not preempted.all() else None,
+        "cycle_cpu": percentiles(cpu),  # this thread's CPU time per cycle
         "stages": {name: percentiles(stage[:, j]) for j, name in enumerate(STAGES)},
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
     if reference is not None:
         r = percentiles(ref)
+        rc = percentiles(ref_cpu)
         result["reference"] = {**r, "lookups": reference.lookups,
-                               "all_full_length": bool(np.all(reference.steps == REFERENCE_STEPS))}
+                               "all_full_length": bool(np.all(reference.steps == REFERENCE_STEPS)), "cpu": rc}
         result["ratios"] = {"cycle_p50_per_reference_p50": result["p50_ms"] / r["p50_ms"],
-                            "cycle_p99_per_reference_p50": result["p99_ms"] / r["p50_ms"]}
+                            "cycle_p99_per_reference_p50": result["p99_ms"] / r["p50_ms"],
+                            "cpu_p50_per_reference_cpu_p50": result["cycle_cpu"]["p50_ms"] / rc["p50_ms"],
+                            "cpu_p99_per_reference_cpu_p50": result["cycle_cpu"]["p99_ms"] / rc["p50_ms"]}
         if result["cycle_unpreempted"] is not None:
             result["ratios"]["unpreempted_p99_per_reference_p50"] = result["cycle_unpreempted"]["p99_ms"] / r["p50_ms"]
     return result
@@ -362,15 +375,21 @@ def print_table(r: dict) -> None:
     if u is not None:
         print(f"  {'unpreempted':<14}{u['p50_ms']:>10.4f}{u['p99_ms']:>10.4f}{u['max_ms']:>10.4f}"
               f"   ({r['cycles'] - r['preempted_cycles']} of {r['cycles']} cycles)")
+    c = r["cycle_cpu"]
+    print(f"  {'cycle cpu':<14}{c['p50_ms']:>10.4f}{c['p99_ms']:>10.4f}{c['max_ms']:>10.4f}   (this thread's CPU time)")
     if "reference" in r:
         ref = r["reference"]
         print(f"  {'reference':<14}{ref['p50_ms']:>10.4f}{ref['p99_ms']:>10.4f}{ref['max_ms']:>10.4f}"
               f"   ({ref['lookups']} lookups{'' if ref['all_full_length'] else ', NOT all full length'})")
+        rc = ref["cpu"]
+        print(f"  {'reference cpu':<14}{rc['p50_ms']:>10.4f}{rc['p99_ms']:>10.4f}{rc['max_ms']:>10.4f}")
         q = r["ratios"]
         print(f"  cycle p50 / reference p50 = {q['cycle_p50_per_reference_p50']:.3f}, "
               f"cycle p99 / reference p50 = {q['cycle_p99_per_reference_p50']:.3f}"
               + (f" (unpreempted {q['unpreempted_p99_per_reference_p50']:.3f})"
                  if "unpreempted_p99_per_reference_p50" in q else ""))
+        print(f"  on CPU time: cycle p50 / reference p50 = {q['cpu_p50_per_reference_cpu_p50']:.3f}, "
+              f"cycle p99 / reference p50 = {q['cpu_p99_per_reference_cpu_p50']:.3f}")
     print(f"  peak RSS {r['peak_rss_mib']:.1f} MiB")
 
 
