@@ -104,6 +104,19 @@ def suite_rows(results: Sequence, traces: Sequence, paper_p50_ms: float | None) 
     return rows
 
 
+def evaluator_line(results: Sequence, traces: Sequence) -> str:
+    """The evaluator's speed over the suite's steerstack runs: simulated over summed run wall time, the slowest."""
+    runs = [(r, t) for r, t in zip(results, traces) if r.metrics.planner == SUITE_PLANNER]
+    if not runs:
+        return "No suite runs."
+    sim, wall = sum(t.sim_s for _, t in runs), sum(t.wall_s for _, t in runs)
+    slow = min(runs, key=lambda rt: rt[0].metrics.real_time_factor)[0].metrics
+    below = sum(r.metrics.real_time_factor < MIN_REAL_TIME for r, _ in runs)
+    return (f"Evaluator: {len(runs)} {SUITE_PLANNER} runs, {sim:.0f} s simulated in {wall:.1f} s of run wall time "
+            f"({sim / wall if wall > 0 else float('inf'):.1f}x); slowest run {slow.real_time_factor:.1f}x "
+            f"({slow.scenario} seed {slow.seed}); {below} below {MIN_REAL_TIME:g}x.")
+
+
 def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str) -> str:
     """The section, between its markers: `bench` is `collect`'s, the results and traces the suite's runs."""
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
@@ -165,7 +178,8 @@ def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str)
         f"### Closed loop per suite scenario ({SUITE_PLANNER}; `{suite_command}`)",
         "",
         "Planner cycle over every seed's active cycles, ms; p99 over the planner bench's paper p50 "
-        f"({_f(paper_p50)} ms) above; each run's real-time factor (simulated over its own wall time).",
+        f"({_f(paper_p50)} ms) above; each run's real-time factor (simulated over its own wall time). "
+        + evaluator_line(results, traces),
         "",
         _table(["scenario", "runs", "cycle p50", "cycle p99", "p99 / paper p50", "real time x per seed",
                 "slowest run"], suite_rows(results, traces, paper_p50)),

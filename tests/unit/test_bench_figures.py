@@ -37,9 +37,9 @@ BENCH = {
 def test_the_section_reads_each_figure_against_its_target_with_its_command():
     results = [Result(metrics("hall", 0, 40.0), True, []), Result(metrics("hall", 1, 25.0), True, []),
                Result(metrics("hall", 0, 5.0, planner="dwa"), True, [])]
-    traces = [RunTrace("hall", "steerstack", 0, planner_cycle_ns=[1_000_000] * 50),
-              RunTrace("hall", "steerstack", 1, planner_cycle_ns=[1_000_000] * 50),
-              RunTrace("hall", "dwa", 0, planner_cycle_ns=[9_000_000] * 50)]
+    traces = [RunTrace("hall", "steerstack", 0, planner_cycle_ns=[1_000_000] * 50, sim_s=10.0, wall_s=0.25),
+              RunTrace("hall", "steerstack", 1, planner_cycle_ns=[1_000_000] * 50, sim_s=10.0, wall_s=0.4),
+              RunTrace("hall", "dwa", 0, planner_cycle_ns=[9_000_000] * 50, sim_s=10.0, wall_s=2.0)]
     text = bf.render(BENCH, results, traces, "steerstack evaluate --results")
     assert text.startswith(bf.BENCH_BEGIN) and text.endswith(bf.BENCH_END)
     for command in BENCH["commands"].values():
@@ -53,6 +53,9 @@ def test_the_section_reads_each_figure_against_its_target_with_its_command():
     assert "| 20 (10 moving) | 0.020 | 0.030 | 0.050 | 0.100 | 0.250 | 0.40 (<= 0.5: met) | 0.50 |" in text
     # the suite, steerstack's runs only: 1 ms cycles over the paper's 0.2 ms, the slower of 40x and 25x
     assert "| hall | 2 | 1.000 | 1.000 | 5.00 (<= 4: NOT met) | 40.0 / 25.0 | 25.00 (>= 30: NOT met) |" in text
+    # 2 x 10 s simulated in 10/40 + 10/25 s
+    assert "Evaluator: 2 steerstack runs, 20 s simulated in 0.7 s of run wall time (30.8x); slowest run 25.0x " \
+           "(hall seed 1); 1 below 30x." in text
 
 
 def test_rewriting_the_suite_keeps_the_benchmarks_section(tmp_path):
