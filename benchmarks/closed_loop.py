@@ -112,13 +112,14 @@ class ClosedLoop:
 
     def __init__(self, scenario: Scenario, planner: str | LocalPlanner, seed: int,
                  mission_params: MissionParams = MissionParams(), time_limit_s: float | None = None,
-                 threat: str = threats.DEFAULT) -> None:
+                 threat: str = threats.DEFAULT, member: str = "") -> None:
+        """`member`: the fleet vehicle this loop is (fleet_closed_loop.py; "" alone): its own local planner."""
         self.scenario = scenario
         self.profile = scenario.vehicle_profile()
         self.now_s = 0.0
         self.now_ns = 0
         clock = lambda: self.now_ns  # noqa: E731  (every header on simulated time)
-        self.local = make_planner(planner, scenario, VEHICLE_ID, clock) if isinstance(planner, str) else planner
+        self.local = make_planner(planner, scenario, VEHICLE_ID, clock, member) if isinstance(planner, str) else planner
         self.vehicle = SimNode(VEHICLE_ID, VehicleSim(scenario, self.profile, seed=seed), SIM_RATE_HZ, clock)
         self.threat = ThreatNode(VEHICLE_ID, _threat_model(scenario, threat), self._on_ebrake, clock)
         self.mission = MissionNode(VEHICLE_ID, mission_params, clock)

@@ -95,7 +95,7 @@ class FleetClosedLoop:
         self.right_of_way = FleetRightOfWay({v: Footprint.of(views[v].vehicle_profile()) for v in ids})
         order = scenario.vehicle_ids()  # seeds in file order
         self.members = {v: _Member(v, self.right_of_way, views[v], planner, seed + order.index(v),
-                                   time_limit_s=time_limit_s, threat=threat) for v in ids}
+                                   time_limit_s=time_limit_s, threat=threat, member=v) for v in ids}
         self.limit_s = scenario.time_limit_s if time_limit_s is None else time_limit_s
         self.result = FleetResult(scenario=scenario.name, seed=seed, planner=planner)
         self._contact = dict.fromkeys(ids, False)

@@ -16,14 +16,11 @@ from services.local_planner.node import PlannerNode, Planners
 
 
 @functools.lru_cache(maxsize=None)
-def _planner(profile: VehicleProfile, context: str) -> Planner:
-    # Planner objects hold only deterministic caches (footprints, prepared path), so runs may share them.
+def _planner(profile: VehicleProfile, context: str, member: str) -> Planner:
+    # Planner objects hold only deterministic caches (footprints, the prepared path), so runs one after another
+    # may share them; a fleet's vehicles get one each (`member`), as each vehicle's service has its own: sharing
+    # one, they swapped its one prepared path every cycle and each cycle prepared its path again.
     return Planner(load_params(profile, context))
-
-
-def _shared_planner(profile: VehicleProfile, context: str, overrides: dict) -> Planner:
-    assert not overrides, "the evaluator runs the tuned planner"
-    return _planner(profile, context)
 
 
 class SteerstackPlanner:
@@ -32,8 +29,12 @@ class SteerstackPlanner:
     name = "steerstack"
 
     def __init__(self, vehicle: str, profile: VehicleProfile, default_context: str,
-                 clock: Callable[[], int]) -> None:
-        self.node = PlannerNode(vehicle, Planners(profile, default_context, {}, make=_shared_planner), clock=clock)
+                 clock: Callable[[], int], member: str = "") -> None:
+        def shared(profile: VehicleProfile, context: str, overrides: dict) -> Planner:
+            assert not overrides, "the evaluator runs the tuned planner"
+            return _planner(profile, context, member)
+
+        self.node = PlannerNode(vehicle, Planners(profile, default_context, {}, make=shared), clock=clock)
 
     def cycle(self, inp: CycleInputs) -> tuple[Trajectory, PlannerStatus]:
         out = self.node.cycle(inp.snapshot, inp.cycle_ns)
@@ -44,17 +45,19 @@ class SteerstackPlanner:
 
 
 PLANNERS: dict[str, Callable[..., LocalPlanner]] = {
-    "steerstack": lambda sc, vehicle, clock: SteerstackPlanner(vehicle, sc.vehicle_profile(), sc.mission.context,
-                                                               clock),
-    "dwa": lambda sc, vehicle, clock: DwaPlanner(sc.vehicle_profile(), sc.mission.context, sc.inflation_m),
-    "pure_pursuit": lambda sc, vehicle, clock: PurePursuitPlanner(sc.vehicle_profile(), sc.mission.context,
-                                                                  sc.inflation_m),
+    "steerstack": lambda sc, vehicle, clock, member: SteerstackPlanner(vehicle, sc.vehicle_profile(),
+                                                                       sc.mission.context, clock, member),
+    "dwa": lambda sc, vehicle, clock, member: DwaPlanner(sc.vehicle_profile(), sc.mission.context, sc.inflation_m),
+    "pure_pursuit": lambda sc, vehicle, clock, member: PurePursuitPlanner(sc.vehicle_profile(), sc.mission.context,
+                                                                          sc.inflation_m),
 }
 
 
-def make_planner(kind: str, scenario: Scenario, vehicle: str, clock: Callable[[], int]) -> LocalPlanner:
+def make_planner(kind: str, scenario: Scenario, vehicle: str, clock: Callable[[], int],
+                 member: str = "") -> LocalPlanner:
+    """`member`: the fleet vehicle the planner drives ("" in a single-vehicle run)."""
     try:
         factory = PLANNERS[kind]
     except KeyError:
         raise ValueError(f"unknown planner {kind!r}; known: {', '.join(PLANNERS)}") from None
-    return factory(scenario, vehicle, clock)
+    return factory(scenario, vehicle, clock, member)
