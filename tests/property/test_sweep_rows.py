@@ -1,13 +1,13 @@
 """The row-by-row sweep (kernels.sweep_candidates over a kernels.TileIndex) against the oracle's cell-by-cell one.
 
 Tiles with random blobs, gradients, NaN and 1.0 cells; tile centres anywhere; poses scattered over the tile
-and past its edges, some on exact cell lines and right angles; several bodies (down to a point) and
-resolutions. The kernel runs with the row-max table at the footprint's levels, with more, and as a bare tile
-(one level), each with the free-window shortcut on and off, over the whole tile's index and over that of a
-random window of it (the cells outside a window are read from the tile itself): status, i_max, c_max and C_obs
-must equal the oracle's bit for bit every time. Then what the cells are: every cell the body overlaps is read (a single
-obstacle cell collides exactly when the body overlaps it, up to a rounding margin), and never fewer than the
-paper's sample grid reads.
+and past its edges, some on exact cell lines and right angles, some repeated to the end (a rollout at rest);
+several bodies (down to a point) and resolutions. The kernel runs with the row-max table at the footprint's
+levels, with more, and as a bare tile (one level), each with the free-window shortcut on and off, over the
+whole tile's index and over that of a random window of it (the cells outside a window are read from the tile
+itself): status, i_max, c_max and C_obs must equal the oracle's bit for bit every time. Then what the cells
+are: every cell the body overlaps is read (a single obstacle cell collides exactly when the body overlaps it,
+up to a rounding margin), and never fewer than the paper's sample grid reads.
 """
 
 from __future__ import annotations
@@ -64,6 +64,10 @@ def sweep_scenes(draw):
         tx = cx - half_w + res * np.round((tx - cx + half_w) / res)
         ty = cy - half_h + res * np.round((ty - cy + half_h) / res)
         tpsi = rng.choice(RIGHT_ANGLES, (n_c, n_steps + 1))
+    if draw(st.booleans()):  # at rest from some point on: the pose repeats to the end (the sweep reuses its c_k)
+        k = draw(st.integers(1, n_steps))
+        for a in (tx, ty, tpsi):
+            a[:, k:] = a[:, k : k + 1]
     peak = draw(st.sampled_from([0.0, 0.3, 0.5, 1.0]))
     return dict(tile=tile, res=res, cx=cx, cy=cy, fp=fp, tx=tx, ty=ty, tpsi=tpsi, n_steps=n_steps, peak=peak)
 

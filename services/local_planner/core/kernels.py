@@ -471,6 +471,7 @@ def sweep_candidates(  # pragma: no cover - compiled
         c_sum = 0.0
         status = STATUS_FEASIBLE
         c_k = -1.0
+        hit = False  # the point before read a non-zero cell: its box's window is not tried (it would not be free)
         for k in range(n_steps):
             f = step_frame[k]
             x = traj_x[i, k + 1]
@@ -483,6 +484,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                     and spsi == traj_sin[i, k] and f == step_frame[k - 1])
             if not same:
                 c_k = -1.0
+            inside = False  # every cell the body reads is in the indexed window (so on the tile)
             if use_shortcut and not same:
                 wx = x + cpsi * fp_cx - spsi * fp_cy
                 wy = y + spsi * fp_cx + cpsi * fp_cy
@@ -492,6 +494,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                 r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) * inv_res)) - 1
                 r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) * inv_res)) + 1
                 if c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1:
+                    inside = True
                     q0 = r0 - br0
                     q1 = r1 - br0 + 1
                     a0 = c0 - bc0
@@ -499,11 +502,10 @@ def sweep_candidates(  # pragma: no cover - compiled
                     busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
                     if busy == 0:
                         c_k = 0.0
-            inside = False
-            if c_k < 0.0 and not same:
+            if c_k < 0.0 and not same and use_shortcut and not hit:
                 # The window of the body's own bounding box, from its corners' pixel coordinates by a product (a
-                # cell of margin again): every cell the body reads lies in it. Inside the indexed window it may
-                # be free where the disk's is not, and the row sweep then needs no check of its own.
+                # cell of margin again): every cell the body reads lies in it, and near an obstacle it may be free
+                # where the disk's is not.
                 ua = (x + cpsi * x_lo - spsi * y_lo - tile_cx + half_w) * inv_res
                 ub = (x + cpsi * x_hi - spsi * y_lo - tile_cx + half_w) * inv_res
                 uc = (x + cpsi * x_hi - spsi * y_hi - tile_cx + half_w) * inv_res
@@ -516,8 +518,8 @@ def sweep_candidates(  # pragma: no cover - compiled
                 c1 = int(math.floor(max(max(ua, ub), max(uc, ud)))) + 1
                 r0 = int(math.floor(min(min(va, vb), min(vc, vd)))) - 1
                 r1 = int(math.floor(max(max(va, vb), max(vc, vd)))) + 1
-                inside = c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1
-                if inside and use_shortcut:
+                if c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1:
+                    inside = True
                     q0 = r0 - br0
                     q1 = r1 - br0 + 1
                     a0 = c0 - bc0
@@ -536,6 +538,7 @@ def sweep_candidates(  # pragma: no cover - compiled
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
                 c_k = _body_cost(tiles, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                hit = c_k > 0.0
             if c_k > c_max:
                 c_max = c_k
                 i_max = k  # 0-based index among the swept points 1..n_steps
