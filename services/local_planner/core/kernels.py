@@ -29,7 +29,8 @@ non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
 footprint centre, so every cell it reads is in the pixel window of that disk
 (plus one cell of margin for rounding), and in that of the body's own bounding box (plus one cell), the
 tighter one near an obstacle: when either window is inside the indexed window and holds no non-free cell,
-c_k = 0.0 without the row sweep; any other case runs it, so results equal the full sweep bit for bit.
+c_k = 0.0 without the row sweep; any other case runs it, so results equal the full sweep bit for bit. A point
+whose pose and frame repeat the point before (a rollout come to rest) takes that point's c_k.
 
 A tile is a stack of frames (a time-indexed tile, core/frames.py; a one-frame tile is a stack of one), each
 frame with its own table and integral over the same window (`TileIndex`), and `sweep_candidates` reads
@@ -48,8 +49,8 @@ STATUS_FEASIBLE = 0
 STATUS_COLLISION = 1  # some footprint cell >= 1.0 (or off the tile, or NaN)
 STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route corridor (core/blockage.py)
 
-# Taylor coefficients of sin(h) and cos(h): for |h| <= ROTATION_MAX_RAD the first omitted terms are below
-# 1e-18 relative, so a step's rotation is correct to the last bit or two.
+# Taylor coefficients of sin(h) and cos(h): for |h| <= ROTATION_MAX_RAD the first omitted terms are at most
+# 3e-18 relative (h^11 / 11!, h^12 / 12!), so a step's rotation is correct to the last bit or two.
 _S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
 ROTATION_MAX_RAD = 0.1  # larger heading changes per step take libm's cos and sin of the heading itself
