@@ -142,10 +142,13 @@ def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str)
             vs_paper = _f(r["p99_ms"] / paper_p50, 2)
         else:
             vs_paper = "-"
+        ratios = r.get("ratios", {})
+        cpu = (f"{ratios['cpu_p50_per_reference_cpu_p50']:.2f} / {ratios['cpu_p99_per_reference_cpu_p50']:.2f}"
+               if "cpu_p50_per_reference_cpu_p50" in ratios else "-")
         planner_rows.append([
             f"{r['case']}, {r['candidates']}", str(r["steps"]), _f(r["p50_ms"]), _f(r["p99_ms"]), _f(r["max_ms"]),
             _f(unpre["p99_ms"]) if unpre is not None else "-", f"{r['preempted_cycles']}/{r['cycles']}", _f(ref),
-            p50_cell, p99_cell, vs_paper, f"`{cmd['many' if many else 'planner']}`",
+            p50_cell, p99_cell, cpu, vs_paper, f"`{cmd['many' if many else 'planner']}`",
         ])
     t = bench["threat"]
     threat_rows = [[
@@ -162,12 +165,14 @@ def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str)
         "through its Python entry point as its command runs it (`benchmarks/bench_figures.py`); the suite's "
         "figures are its steerstack runs above. Ratios are read against the targets in `benchmarks/README.md`; "
         "a shared machine's p99 is the scheduler's as much as the code's, so the unpreempted p99 (the cycles the "
-        "thread was not preempted in) is beside it.",
+        "thread was not preempted in) is beside it, and the ratios on this thread's CPU time (what the code cost, "
+        "whatever else ran on the core).",
         "",
         "### Planner cycle (`steerstack bench planner`), ms",
         "",
         _table(["case, candidates", "steps", "cycle p50", "p99", "max", "unpreempted p99", "preempted",
-                "reference p50", "p50 / ref", "p99 / ref", "p99 / paper p50", "command"], planner_rows),
+                "reference p50", "p50 / ref", "p99 / ref", "CPU p50 / p99 over ref CPU p50", "p99 / paper p50",
+                "command"], planner_rows),
         "",
         "### Threat core (`steerstack bench threat`), ms",
         "",

@@ -21,7 +21,8 @@ def metrics(scenario: str, seed: int, real_time_factor: float, planner: str = "s
 def case(name: str, p50: float, p99: float, candidates: int = 25, ref: float = 1.0) -> dict:
     return {"case": name, "candidates": candidates, "steps": 100, "p50_ms": p50, "p99_ms": p99, "max_ms": 2.0,
             "cycle_unpreempted": {"p50_ms": p50, "p99_ms": p99 * 0.5, "max_ms": p99}, "preempted_cycles": 3,
-            "cycles": 100, "reference": {"p50_ms": ref, "p99_ms": ref, "max_ms": ref}}
+            "cycles": 100, "reference": {"p50_ms": ref, "p99_ms": ref, "max_ms": ref},
+            "ratios": {"cpu_p50_per_reference_cpu_p50": p50 * 1.25 / ref, "cpu_p99_per_reference_cpu_p50": p99 * 1.25 / ref}}
 
 
 BENCH = {
@@ -46,7 +47,7 @@ def test_the_section_reads_each_figure_against_its_target_with_its_command():
         assert f"`{command}`" in text
     # paper: 0.2 / 1.0 and 0.4 / 1.0; parking p99 1.0 over the paper's p50 0.2; 1000 candidates 12 / 1.0
     assert "| paper, 25 | 100 | 0.200 | 0.400 | 2.000 | 0.200 | 3/100 | 1.000 | 0.20 (<= 0.25: met) | " \
-           "0.40 (<= 0.5: met) | 2.00 |" in text
+           "0.40 (<= 0.5: met) | 0.25 / 0.50 | 2.00 |" in text
     assert "| parking, 25 | 100 | 0.300 | 1.000 |" in text and "5.00 (<= 4: NOT met)" in text
     assert "| paper, 1000 |" in text and "12.00 (<= 10: NOT met)" in text
     # threat: 0.1 / 0.25 in its own run; 0.1 / the planner bench's paper 0.2
