@@ -22,7 +22,8 @@ def case(name: str, p50: float, p99: float, candidates: int = 25, ref: float = 1
     return {"case": name, "candidates": candidates, "steps": 100, "p50_ms": p50, "p99_ms": p99, "max_ms": 2.0,
             "cycle_unpreempted": {"p50_ms": p50, "p99_ms": p99 * 0.5, "max_ms": p99}, "preempted_cycles": 3,
             "cycles": 100, "reference": {"p50_ms": ref, "p99_ms": ref, "max_ms": ref},
-            "ratios": {"cpu_p50_per_reference_cpu_p50": p50 * 1.25 / ref, "cpu_p99_per_reference_cpu_p50": p99 * 1.25 / ref}}
+            "ratios": {"cpu_p50_per_reference_cpu_p50": p50 * 1.25 / ref,
+                       "cpu_p99_per_reference_cpu_p50": p99 * 1.25 / ref}}
 
 
 BENCH = {
