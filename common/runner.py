@@ -14,6 +14,7 @@ never closes its session does not exit).
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -92,6 +93,10 @@ def run(
             print(f"{name}: configuration error: {exc}", file=sys.stderr)
             log.error("config_error", error=str(exc))
             return 2
+        # Everything built so far (imported modules, compiled kernels, params) lives as long as the process:
+        # frozen out of the collector's scans, a full collection inside a cycle costs only the cycle's own
+        # garbage (unfrozen, one was ~37 ms inside a planner step).
+        gc.freeze()
         service.start()
         for v in args.vehicle:
             bus.declare_alive(keys.alive(v, name))
