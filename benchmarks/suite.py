@@ -12,6 +12,7 @@ each file with its criteria. Runs may be spread over worker processes
 
 from __future__ import annotations
 
+import gc
 import math
 import multiprocessing
 import os
@@ -100,9 +101,24 @@ def jobs(scenarios: Sequence[Scenario], planners: Sequence[str], seeds: int, ext
             for seed in range(seeds + (criteria_of(sc).extra_seeds if extra_seeds else 0))]
 
 
+@contextmanager
+def frozen_heap() -> Iterator[None]:
+    """What exists now (the imports, the warmed kernels, the run's set-up) frozen out of the garbage collector's
+    scans while the block runs, as a service's build is (docs/design.md): a full collection inside a timed
+    cycle then scans only the run's own garbage. Unfrozen after, so one run's set-up is freed for the next."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def run_job(job: Job) -> tuple[Result, RunTrace]:
     """One run, measured and judged (what a worker process does with a job)."""
-    trace = ClosedLoop(job.scenario, job.planner, job.seed, threat=job.threat).run()
+    loop = ClosedLoop(job.scenario, job.planner, job.seed, threat=job.threat)
+    with frozen_heap():
+        trace = loop.run()
     m = measure(trace, job.scenario)
     criteria = criteria_of(job.scenario)
     why = failures(m, criteria)
