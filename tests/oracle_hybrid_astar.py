@@ -24,31 +24,9 @@ from services.global_planner.strategies.base import PlanError
 class PythonLeg(_Leg):
     def _search(self) -> list[Piece]:
         c, p = self.ctx, self.inp.params
-        theta0, n_bins, step = self.start[2], c.n_bins, c.step
-        k = 1.0 / c.radius
-        prims = [(k, 1), (0.0, 1), (-k, 1)] + ([(k, -1), (0.0, -1), (-k, -1)] if c.can_reverse else [])
-        thetas = theta0 + 2 * math.pi * np.arange(n_bins) / n_bins
-        n_samples = max(int(math.ceil(step / c.static.resolution_m)), 1)
-        s = step * np.arange(1, n_samples + 1) / n_samples
-        # (bin, primitive, sample) poses relative to the node's position
-        rel = np.empty((n_bins, len(prims), 3, n_samples))
-        for j, (curv, d) in enumerate(prims):
-            psi = thetas[:, None] + d * curv * s[None, :]
-            if curv == 0.0:
-                rel[:, j, 0] = d * s[None, :] * np.cos(thetas)[:, None]
-                rel[:, j, 1] = d * s[None, :] * np.sin(thetas)[:, None]
-            else:
-                rel[:, j, 0] = (np.sin(psi) - np.sin(thetas)[:, None]) / curv
-                rel[:, j, 1] = -(np.cos(psi) - np.cos(thetas)[:, None]) / curv
-            rel[:, j, 2] = psi
-        ox, oy = c.outline[:, 0], c.outline[:, 1]
-        cos_r, sin_r = np.cos(rel[:, :, 2, :, None]), np.sin(rel[:, :, 2, :, None])
-        shape = (n_bins, len(prims), -1)  # (bin, primitive, sample x outline point)
-        cent_x = (rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape)
-        cent_y = (rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape)
-        cent_x, cent_y = np.ascontiguousarray(cent_x), np.ascontiguousarray(cent_y)
+        step = c.step
+        prims, thetas, rel, cent_x, cent_y, bin_step = self._primitives()
         end_dx, end_dy = rel[:, :, 0, -1].tolist(), rel[:, :, 1, -1].tolist()  # python floats: a faster loop
-        bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
         proximity, st = c.proximity, c.static
         near_cost = p.clearance_cost * step
         h_grid, h_rows, h_cols = self.h_grid, self.h_grid.shape[0], self.h_grid.shape[1]
@@ -111,7 +89,7 @@ class PythonLeg(_Leg):
             for j in np.flatnonzero(ok).tolist():
                 curv, d = prims[j]
                 nx, ny = x + end_dx[b][j], y + end_dy[b][j]
-                nb = (b + bin_step[j]) % n_bins
+                nb = (b + bin_step[j]) % c.n_bins
                 nkey = (int(math.floor(nx / cell)), int(math.floor(ny / cell)), nb)
                 if nkey in closed:
                     continue

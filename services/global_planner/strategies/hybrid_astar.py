@@ -501,15 +501,17 @@ class _Leg(_Checks):
             pieces = [Piece(*q.end(), q.length, q.c, -q.direction) for q in reversed(pieces)]
         return pieces
 
-    def _search(self) -> list[Piece]:
-        c, p = self.ctx, self.inp.params
+    def _primitives(self):
+        """The search's motion primitives and their poses relative to a node, per heading bin: (prims, thetas,
+        rel (bin, primitive, x/y/psi, sample), the body outline's points cent_x/cent_y (bin, primitive,
+        sample x outline point), bin_step)."""
+        c = self.ctx
         theta0, n_bins, step = self.start[2], c.n_bins, c.step
         k = 1.0 / c.radius
         prims = [(k, 1), (0.0, 1), (-k, 1)] + ([(k, -1), (0.0, -1), (-k, -1)] if c.can_reverse else [])
         thetas = theta0 + 2 * math.pi * np.arange(n_bins) / n_bins
         n_samples = max(int(math.ceil(step / c.static.resolution_m)), 1)
         s = step * np.arange(1, n_samples + 1) / n_samples
-        # (bin, primitive, sample) poses relative to the node's position
         rel = np.empty((n_bins, len(prims), 3, n_samples))
         for j, (curv, d) in enumerate(prims):
             psi = thetas[:, None] + d * curv * s[None, :]
@@ -522,11 +524,16 @@ class _Leg(_Checks):
             rel[:, j, 2] = psi
         ox, oy = c.outline[:, 0], c.outline[:, 1]
         cos_r, sin_r = np.cos(rel[:, :, 2, :, None]), np.sin(rel[:, :, 2, :, None])
-        shape = (n_bins, len(prims), -1)  # (bin, primitive, sample x outline point)
-        cent_x = (rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape)
-        cent_y = (rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape)
-        cent_x, cent_y = np.ascontiguousarray(cent_x), np.ascontiguousarray(cent_y)
+        shape = (n_bins, len(prims), -1)
+        cent_x = np.ascontiguousarray((rel[:, :, 0, :, None] + cos_r * ox - sin_r * oy).reshape(shape))
+        cent_y = np.ascontiguousarray((rel[:, :, 1, :, None] + sin_r * ox + cos_r * oy).reshape(shape))
         bin_step = [int(round(d * np.sign(curv))) for curv, d in prims]
+        return prims, thetas, rel, cent_x, cent_y, bin_step
+
+    def _search(self) -> list[Piece]:
+        c, p = self.ctx, self.inp.params
+        step = c.step
+        prims, thetas, rel, cent_x, cent_y, bin_step = self._primitives()
         st = c.static
         # Searching backward in time, a forward primitive is driven in reverse.
         real_reverse = np.array([(d < 0) != self.backward for _, d in prims])
