@@ -7,7 +7,9 @@ levels, with more, and as a bare tile (one level), each with the free-window sho
 whole tile's index and over that of a random window of it (the cells outside a window are read from the tile
 itself): status, i_max, c_max and C_obs must equal the oracle's bit for bit every time. Then what the cells
 are: every cell the body overlaps is read (a single obstacle cell collides exactly when the body overlaps it,
-up to a rounding margin), and never fewer than the paper's sample grid reads.
+up to a rounding margin), and never fewer than the paper's sample grid reads. The steep poses apart too: bodies
+within 23 deg of north or south, facing either way, on tall and wide tiles (a vehicle reversing into a bay,
+where a pose spans the most rows).
 """
 
 from __future__ import annotations
@@ -24,12 +26,14 @@ from tests import oracle_planner as oracle
 
 SETTINGS = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 RIGHT_ANGLES = [0.0, math.pi / 2, math.pi, -math.pi / 2, math.pi / 4]
+STEEP_LO, STEEP_HI = math.radians(67.0), math.radians(113.0)  # |heading| of a steep pose [rad]
+STEEP_ANGLES = [math.pi / 2, -math.pi / 2, math.atan2(3.0, 1.0), -math.atan2(3.0, -1.0), math.radians(67.0)]
 
 
 @st.composite
-def tiles(draw):
+def tiles(draw, shape=None):
     res = draw(st.sampled_from([0.05, 0.1, 0.2, 0.25, 0.5]))
-    rows, cols = draw(st.integers(3, 48)), draw(st.integers(3, 48))
+    rows, cols = draw(shape if shape is not None else st.tuples(st.integers(3, 48), st.integers(3, 48)))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     tile = np.zeros((rows, cols), np.float32)
     for _ in range(draw(st.integers(0, 6))):  # blobs: solid, a gradient value, or nearly solid
@@ -45,25 +49,40 @@ def tiles(draw):
     return tile, res, cx, cy, rng
 
 
+TALL = st.tuples(st.integers(24, 64), st.integers(8, 24))  # rows, cols
+
+
 @st.composite
-def sweep_scenes(draw):
-    tile, res, cx, cy, rng = draw(tiles())
+def sweep_scenes(draw, steep: bool = False):
+    """A sweep case. `steep`: the bodies (up to 40 cells long) along a tall tile's columns, every heading
+    within 23 deg of north or south, facing either way (67-113 deg and -67..-113 deg: a pose spans many rows
+    and few columns, like a vehicle reversing into a bay), or, the tile transposed, along a wide tile's rows
+    within 23 deg of east or west (few rows, long intervals); the poses on the tile's inner half."""
+    flat = steep and draw(st.booleans())
+    tile, res, cx, cy, rng = draw(tiles(TALL if steep else None))
+    if flat:
+        tile = np.ascontiguousarray(tile.T)
     rows, cols = tile.shape
     half_w, half_h = cols * res / 2.0, rows * res / 2.0
     # Body sizes in cells (0 = a degenerate edge or a point).
     rear, front, width = (draw(st.integers(0, n)) * res * draw(st.sampled_from([1.0, 0.37, 1.13]))
-                          for n in (6, 14, 10))
+                          for n in ((10, 30, 10) if steep else (6, 14, 10)))
     fp = rectangle_footprint(rear, front, width, res)
     n_c, n_steps = draw(st.integers(1, 5)), draw(st.integers(1, 12))
-    # Poses over the tile and up to a body length past its edges.
-    margin = rear + front + 2 * res
+    # Poses over the tile and up to a body length past its edges (steep: a quarter of its short side in from them).
+    margin = -min(half_w, half_h) / 2.0 if steep else rear + front + 2 * res
     tx = cx + rng.uniform(-half_w - margin, half_w + margin, (n_c, n_steps + 1))
     ty = cy + rng.uniform(-half_h - margin, half_h + margin, (n_c, n_steps + 1))
-    tpsi = rng.uniform(-math.pi, math.pi, (n_c, n_steps + 1))
+    if steep:
+        tpsi = rng.choice([-1.0, 1.0], (n_c, n_steps + 1)) * rng.uniform(STEEP_LO, STEEP_HI, (n_c, n_steps + 1))
+        if flat:
+            tpsi = tpsi - math.pi / 2  # within 23 deg of east or west
+    else:
+        tpsi = rng.uniform(-math.pi, math.pi, (n_c, n_steps + 1))
     if draw(st.booleans()):  # exact cell lines and right angles: the boundary cases of the row rule
         tx = cx - half_w + res * np.round((tx - cx + half_w) / res)
         ty = cy - half_h + res * np.round((ty - cy + half_h) / res)
-        tpsi = rng.choice(RIGHT_ANGLES, (n_c, n_steps + 1))
+        tpsi = rng.choice(STEEP_ANGLES if steep else RIGHT_ANGLES, (n_c, n_steps + 1)) - (math.pi / 2 if flat else 0.0)
     if draw(st.booleans()):  # at rest from some point on: the pose repeats to the end (the sweep reuses its c_k)
         k = draw(st.integers(1, n_steps))
         for a in (tx, ty, tpsi):
@@ -108,6 +127,18 @@ def windows(draw, rows: int, cols: int) -> tuple[int, int, int, int]:
 @SETTINGS
 @given(sweep_scenes(), st.data())
 def test_row_sweep_equals_the_oracle_bit_for_bit(c, data):
+    assert_sweep_equals_the_oracle(c, data)
+
+
+@SETTINGS
+@given(sweep_scenes(steep=True), st.data())
+def test_steep_poses_equal_the_oracle_bit_for_bit(c, data):
+    """Bodies along the columns, facing north or south (where a pose spans the most rows per column), on tall
+    and wide tiles: the same bits as the oracle, each table depth, shortcut on and off, any window."""
+    assert_sweep_equals_the_oracle(c, data)
+
+
+def assert_sweep_equals_the_oracle(c, data):
     cells = c["tile"].tolist()
     fp_x, fp_y = c["fp"].x.tolist(), c["fp"].y.tolist()
     expected = [oracle.sweep(c["tx"][i].tolist(), c["ty"][i].tolist(), c["tpsi"][i].tolist(), cells, c["cx"],
