@@ -360,6 +360,7 @@ def run(n_vehicles: int, duration_s: float, obstacles: int, workdir: Path, servi
     result["load_average"] = [round(x, 2) for x in load]
     result["crashed"] = crashed
     result["window_s"] = round(wall_s, 3)
+    result["window_ns"] = [start_ns, end_ns]  # wall clock, as the services' log timestamps
     result["viz_hz"] = viz_hz
     left_out = [f"--without {s}" for s in SERVICES if s not in services]
     result["command"] = " ".join(["steerstack bench fleet", f"--vehicles {n_vehicles}", f"--duration {duration_s:g}",
