@@ -190,28 +190,55 @@ def route_tracks(  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
-def _route_distance(px, py, ref_x, ref_y, last):  # pragma: no cover - compiled
+def _route_segments(ref_x, ref_y, last):  # pragma: no cover - compiled
+    """(5, last + 1): each segment k of the polyline of ref points 0..last+1 as its start, its (dx, dy) and
+    its squared length, for `_route_distance` (computed once per route, read for every point)."""
+    seg = np.empty((5, max(last + 1, 0)))
+    for k in range(last + 1):
+        ax = ref_x[k]
+        ay = ref_y[k]
+        dx = ref_x[k + 1] - ax
+        dy = ref_y[k + 1] - ay
+        seg[0, k] = ax
+        seg[1, k] = ay
+        seg[2, k] = dx
+        seg[3, k] = dy
+        seg[4, k] = dx * dx + dy * dy
+    return seg
+
+
+@nb.njit(cache=True, nogil=True)
+def _route_distance(px, py, ref_x, ref_y, last, seg):  # pragma: no cover - compiled
     """Distance of (px, py) to the polyline of ref points 0..last+1 (zero-length segments skipped), its last
     segment, `last`, extended as a ray; -1 for `last` when no segment has a length: the distance to point 0.
+    `seg`: the polyline's segments (`_route_segments`).
 
-    The nearest segment is found on squared distances; its distance is then numpy's hypot."""
+    The nearest segment is found on squared distances; its distance is then numpy's hypot. A point before a
+    segment's start (or past a non-final one's end) is clamped there without the division: the quotient would
+    be clamped to the same 0.0 or 1.0 (the division rounds monotonically), so no bit changes."""
     if last < 0:
         return math.hypot(px - ref_x[0], py - ref_y[0])
     best = np.inf
     ex = 0.0
     ey = 0.0
     for k in range(last + 1):
-        ax = ref_x[k]
-        ay = ref_y[k]
-        dx = ref_x[k + 1] - ax
-        dy = ref_y[k + 1] - ay
-        seg2 = dx * dx + dy * dy
+        seg2 = seg[4, k]
         if not seg2 > 0.0:
             continue
-        t = ((px - ax) * dx + (py - ay) * dy) / seg2
-        t = t if t > 0.0 else 0.0
-        if k < last and not t < 1.0:
+        ax = seg[0, k]
+        ay = seg[1, k]
+        dx = seg[2, k]
+        dy = seg[3, k]
+        num = (px - ax) * dx + (py - ay) * dy
+        if not num > 0.0:
+            t = 0.0
+        elif k < last and num >= seg2:
             t = 1.0
+        else:
+            t = num / seg2
+            t = t if t > 0.0 else 0.0
+            if k < last and not t < 1.0:
+                t = 1.0
         rx = px - (ax + t * dx)
         ry = py - (ay + t * dy)
         d2 = rx * rx + ry * ry
@@ -242,7 +269,8 @@ def hold_corridor(  # pragma: no cover - compiled
         dy = ref_y[k + 1] - ref_y[k]
         if dx * dx + dy * dy > 0.0:
             last = k
-    bound = max(corridor_m, _route_distance(tx[0, 0], ty[0, 0], ref_x, ref_y, last) + slack_m)
+    seg = _route_segments(ref_x, ref_y, last)
+    bound = max(corridor_m, _route_distance(tx[0, 0], ty[0, 0], ref_x, ref_y, last, seg) + slack_m)
     any_clear = False
     any_within = False
     least = np.inf
@@ -253,7 +281,7 @@ def hold_corridor(  # pragma: no cover - compiled
         e = -np.inf
         k = 0
         while True:
-            d = _route_distance(tx[i, k], ty[i, k], ref_x, ref_y, last)
+            d = _route_distance(tx[i, k], ty[i, k], ref_x, ref_y, last, seg)
             if d > e:
                 e = d
             if k == h - 1:
