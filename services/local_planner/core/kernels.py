@@ -349,6 +349,16 @@ def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2
 
 
 @nb.njit(cache=True, nogil=True)
+def _window_busy(sat, f, r0, r1, c0, c1, br0, bc0, br1, bc1):  # pragma: no cover - compiled
+    """The non-free cells of frame f in rows r0..r1, columns c0..c1 (inclusive) from the free-cell integral of
+    the indexed window (rows br0..br1, columns bc0..bc1); -1 when the cells are not all in the window."""
+    if c0 < bc0 or r0 < br0 or c1 > bc1 or r1 > br1:
+        return -1
+    q0, q1, a0, a1 = r0 - br0, r1 - br0 + 1, c0 - bc0, c1 - bc0 + 1
+    return sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
+
+
+@nb.njit(cache=True, nogil=True)
 def rollout_candidates(  # pragma: no cover - compiled
     x0, y0, psi0, delta0,          # initial rear-axle state [m, m, rad, rad]
     rates,                          # (Nc,) steering rates after shaping [rad/s]
@@ -494,13 +504,9 @@ def sweep_candidates(  # pragma: no cover - compiled
                 c1 = int(math.floor((wx + fp_r - tile_cx + half_w) * inv_res)) + 1
                 r0 = int(math.floor((half_h - (wy + fp_r - tile_cy)) * inv_res)) - 1
                 r1 = int(math.floor((half_h - (wy - fp_r - tile_cy)) * inv_res)) + 1
-                if c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1:
+                busy = _window_busy(sat, f, r0, r1, c0, c1, br0, bc0, br1, bc1)
+                if busy >= 0:
                     inside = True
-                    q0 = r0 - br0
-                    q1 = r1 - br0 + 1
-                    a0 = c0 - bc0
-                    a1 = c1 - bc0 + 1
-                    busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
                     if busy == 0:
                         c_k = 0.0
             if c_k < 0.0 and not same and use_shortcut and not hit:
@@ -519,13 +525,9 @@ def sweep_candidates(  # pragma: no cover - compiled
                 c1 = int(math.floor(max(max(ua, ub), max(uc, ud)))) + 1
                 r0 = int(math.floor(min(min(va, vb), min(vc, vd)))) - 1
                 r1 = int(math.floor(max(max(va, vb), max(vc, vd)))) + 1
-                if c0 >= bc0 and r0 >= br0 and c1 <= bc1 and r1 <= br1:
+                busy = _window_busy(sat, f, r0, r1, c0, c1, br0, bc0, br1, bc1)
+                if busy >= 0:
                     inside = True
-                    q0 = r0 - br0
-                    q1 = r1 - br0 + 1
-                    a0 = c0 - bc0
-                    a1 = c1 - bc0 + 1
-                    busy = sat[f, q1, a1] - sat[f, q0, a1] - sat[f, q1, a0] + sat[f, q0, a0]
                     if busy == 0:
                         c_k = 0.0
             if c_k < 0.0:
