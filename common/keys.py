@@ -47,6 +47,10 @@ class Topic(NamedTuple):
     def for_vehicle(self, vehicle: str) -> str:
         return key(vehicle, self.service, self.topic)
 
+    def for_every_vehicle(self) -> str:
+        """`fleet/*/{service}/{topic}`: one subscriber for every vehicle a fleet-mode process serves."""
+        return f"{ROOT}/*/{self.service}/{self.topic}"
+
 
 STATE = Topic("localization", "state", "VehicleState", "vehicle_sim", "50 Hz")
 OBSTACLES = Topic("perception", "obstacles", "PerceivedObstacles", "vehicle_sim", "10 Hz")

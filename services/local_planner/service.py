@@ -42,6 +42,11 @@ from common.vehicle import load_vehicle
 from services.local_planner.node import PlannerNode, Planners, Snapshot, StalenessLimits
 
 
+# The loop's inputs: (topic, schema, name in VehicleChannel.latest). The e-brake has its own path (on_ebrake).
+INPUTS = ((keys.STATE, VehicleState, "state"), (keys.PATH, GlobalPath, "path"), (keys.SDF, SdfTile, "sdf"),
+          (keys.THREAT, ThreatAssessment, "threat"), (keys.PLANNER_COMMAND, PlannerCommand, "command"))
+
+
 @dataclass(frozen=True)
 class Received:
     """One received input and when it arrived (monotonic s: another host's clock never matters)."""
@@ -54,7 +59,7 @@ class VehicleChannel:
     """One vehicle's subscriptions and publishers around its PlannerNode."""
 
     def __init__(self, bus: Bus, node: PlannerNode, log, clock: Callable[[], float] = time.monotonic,
-                 wall_ns: Callable[[], int] = now_ns) -> None:
+                 wall_ns: Callable[[], int] = now_ns, own_keys: bool = True) -> None:
         self.vehicle = vehicle = node.vehicle
         self.node = node
         self.log = log
@@ -67,16 +72,15 @@ class VehicleChannel:
         self.pub_config = bus.publisher(keys.PLANNER_CONFIG.for_vehicle(vehicle), control_loop=False)
         self._last_reason: str | None = None  # for one log line per change
         self._traj_lock = threading.Lock()  # serializes the two trajectory publishers, never held while planning
-        for topic, typ, name in ((keys.STATE, VehicleState, "state"), (keys.PATH, GlobalPath, "path"),
-                                 (keys.SDF, SdfTile, "sdf"), (keys.THREAT, ThreatAssessment, "threat"),
-                                 (keys.PLANNER_COMMAND, PlannerCommand, "command")):
-            bus.subscribe(topic.for_vehicle(vehicle), typ, functools.partial(self._store, name))
-        bus.subscribe(keys.EBRAKE.for_vehicle(vehicle), EmergencyBrake, self._on_ebrake)
+        if own_keys:
+            for topic, typ, name in INPUTS:
+                bus.subscribe(topic.for_vehicle(vehicle), typ, functools.partial(self.store, name))
+            bus.subscribe(keys.EBRAKE.for_vehicle(vehicle), EmergencyBrake, self.on_ebrake)
 
     def publish_config(self, rate_hz: float) -> None:
         self.pub_config.put(self.node.config_msg(rate_hz))
 
-    def _store(self, name: str, msg) -> None:
+    def store(self, name: str, msg) -> None:
         if name == "path":
             try:
                 self.node.path_of(msg)  # converted once per route revision; the cycle reuses it
@@ -94,7 +98,7 @@ class VehicleChannel:
                         sdf_age_s=age("sdf"), threat_age_s=age("threat"), command_age_s=age("command"))
 
     # -- the e-brake bypass (Zenoh callback thread) ------------------------
-    def _on_ebrake(self, msg: EmergencyBrake) -> None:
+    def on_ebrake(self, msg: EmergencyBrake) -> None:
         self.latest["ebrake"] = Received(msg, self.clock())
         st = self.latest["state"]
         # Under the publish lock: a cycle publishing right now either sees this edge (and is superseded)
@@ -187,6 +191,33 @@ def build(bus: Bus, args, params: LocalPlannerParams) -> LocalPlannerService:
         planners = {v: Planners(profile, context, dict(params.optimizer)) for v, (profile, context) in setups.items()}
     except ConfigError as exc:  # an [optimizer] override the tuning does not take: name where it came from
         raise ConfigError(f"{args.params or 'defaults'} [optimizer]: {exc}") from None
-    channels = [VehicleChannel(bus, PlannerNode(v, planners[v], params.staleness), logs.get("local_planner", v))
-                for v in args.vehicle]
+    fleet = len(args.vehicle) > 1
+    channels = [VehicleChannel(bus, PlannerNode(v, planners[v], params.staleness), logs.get("local_planner", v),
+                               own_keys=not fleet) for v in args.vehicle]
+    if fleet:
+        subscribe_fleet(bus, channels)
     return LocalPlannerService(channels, params.rate_hz, logs.get("local_planner"))
+
+
+def subscribe_fleet(bus: Bus, channels: list[VehicleChannel]) -> None:
+    """Fleet mode: one subscriber per topic for every vehicle (`fleet/*/...`), handing each message to its
+    vehicle's channel, instead of six per vehicle. Zenoh runs each callback subscriber on a thread of its own:
+    at 20 vehicles that was 120 threads, woken together by each burst of the simulator's states to queue for
+    the GIL beside the loop. The e-brake keeps a subscriber of its own, apart from the inputs (README.md,
+    "Fleet mode"). The decode has checked that a header's vehicle is its key's (common/wire.py); a vehicle
+    this process does not serve is not its to plan for."""
+    by_vehicle = {ch.vehicle: ch for ch in channels}
+
+    def to_channel(name: str, msg) -> None:
+        ch = by_vehicle.get(msg.header.vehicle)
+        if ch is not None:
+            ch.store(name, msg)
+
+    def ebrake_to_channel(msg: EmergencyBrake) -> None:
+        ch = by_vehicle.get(msg.header.vehicle)
+        if ch is not None:
+            ch.on_ebrake(msg)
+
+    for topic, typ, name in INPUTS:
+        bus.subscribe(topic.for_every_vehicle(), typ, functools.partial(to_channel, name))
+    bus.subscribe(keys.EBRAKE.for_every_vehicle(), EmergencyBrake, ebrake_to_channel)

@@ -41,11 +41,6 @@ NAME = "threat"
 SWITCH_INTERVAL_S = 0.0005  # the interpreter's GIL switch interval in this process (default 0.005)
 
 
-def every_vehicle(topic: keys.Topic) -> str:
-    """The key expression of `topic` for every vehicle, `fleet/*/{service}/{topic}`."""
-    return f"{keys.ROOT}/*/{topic.service}/{topic.topic}"
-
-
 class VehicleThreat:
     """One vehicle's latest state, its node and its publishers."""
 
@@ -114,8 +109,8 @@ class ThreatService:
             self.bus.subscribe(keys.STATE.for_vehicle(vid), VehicleState, vt.on_state)
             self.bus.subscribe(keys.OBSTACLES.for_vehicle(vid), PerceivedObstacles, vt.on_obstacles)
         else:  # fleet mode: one subscriber (one thread) per topic for every vehicle, not two per vehicle
-            self.bus.subscribe(every_vehicle(keys.STATE), VehicleState, self._on_state)
-            self.bus.subscribe(every_vehicle(keys.OBSTACLES), PerceivedObstacles, self._on_obstacles)
+            self.bus.subscribe(keys.STATE.for_every_vehicle(), VehicleState, self._on_state)
+            self.bus.subscribe(keys.OBSTACLES.for_every_vehicle(), PerceivedObstacles, self._on_obstacles)
         self._loop.start()
 
     def stop(self) -> None:

@@ -43,14 +43,14 @@ pytestmark = pytest.mark.integration
 class Feeder:
     """Plays vehicle_sim, threat, global planner and mission manager for one vehicle."""
 
-    def __init__(self, bus: Bus) -> None:
+    def __init__(self, bus: Bus, vehicle: str = V) -> None:
         self.bus = bus
-        self.st = {k: Stamper(V) for k in ("state", "sdf", "path", "cmd", "eb")}
-        self.pub_state = bus.publisher(keys.STATE.for_vehicle(V))
-        self.pub_sdf = bus.publisher(keys.SDF.for_vehicle(V))
-        self.pub_path = bus.publisher(keys.PATH.for_vehicle(V))
-        self.pub_cmd = bus.publisher(keys.PLANNER_COMMAND.for_vehicle(V))
-        self.pub_eb = bus.publisher(keys.EBRAKE.for_vehicle(V), express=True)
+        self.st = {k: Stamper(vehicle) for k in ("state", "sdf", "path", "cmd", "eb")}
+        self.pub_state = bus.publisher(keys.STATE.for_vehicle(vehicle))
+        self.pub_sdf = bus.publisher(keys.SDF.for_vehicle(vehicle))
+        self.pub_path = bus.publisher(keys.PATH.for_vehicle(vehicle))
+        self.pub_cmd = bus.publisher(keys.PLANNER_COMMAND.for_vehicle(vehicle))
+        self.pub_eb = bus.publisher(keys.EBRAKE.for_vehicle(vehicle), express=True)
         self.send_sdf = True
         self.send_state = True
         self.send_cmd = True
