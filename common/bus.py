@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
-from typing import Callable, Literal, TypeVar
+from typing import Callable, Collection, Literal, TypeVar
 
 import msgspec
 import zenoh
 
-from common import schemas, wire
+from common import keys, schemas, wire
 
 T = TypeVar("T", bound=msgspec.Struct)
 
@@ -111,9 +111,20 @@ class Bus:
         return Publisher(pub)
 
     # -- subscribe -------------------------------------------------------
-    def subscribe(self, key: str, type_: type[T], callback: Callable[[T], None]):
+    def subscribe(self, key: str, type_: type[T], callback: Callable[[T], None],
+                  vehicles: Collection[str] | None = None):
+        """Decode each sample of `key` as `type_` and hand it to `callback`; a malformed one is dropped, logged and
+        counted (common/wire.py). With `vehicles`, a sample whose key names another vehicle is skipped unread: a
+        fleet-mode process's wildcard subscription (`fleet/*/...`) also carries the vehicles other processes
+        serve, and decoding their tiles would cost as much as its own."""
+        wanted = frozenset(vehicles) if vehicles is not None else None
+
         def on_sample(sample: zenoh.Sample) -> None:
             key_expr = str(sample.key_expr)  # the concrete key, also under a wildcard subscription
+            if wanted is not None:
+                parsed = keys.parse(key_expr)
+                if parsed is None or parsed[0] not in wanted:
+                    return
             if not wire.deliver(key_expr, sample.payload.to_bytes(), type_, callback, self.log):
                 self._count_drop(key_expr)
 

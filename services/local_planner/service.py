@@ -204,8 +204,8 @@ def subscribe_fleet(bus: Bus, channels: list[VehicleChannel]) -> None:
     vehicle's channel, instead of six per vehicle. Zenoh runs each callback subscriber on a thread of its own:
     at 20 vehicles that was 120 threads, woken together by each burst of the simulator's states to queue for
     the GIL beside the loop. The e-brake keeps a subscriber of its own, apart from the inputs (README.md,
-    "Fleet mode"). The decode has checked that a header's vehicle is its key's (common/wire.py); a vehicle
-    this process does not serve is not its to plan for."""
+    "Fleet mode"). Another process's vehicles are skipped before decoding (Bus.subscribe `vehicles`); the
+    decode has checked that a header's vehicle is its key's (common/wire.py)."""
     by_vehicle = {ch.vehicle: ch for ch in channels}
 
     def to_channel(name: str, msg) -> None:
@@ -219,5 +219,5 @@ def subscribe_fleet(bus: Bus, channels: list[VehicleChannel]) -> None:
             ch.on_ebrake(msg)
 
     for topic, typ, name in INPUTS:
-        bus.subscribe(topic.for_every_vehicle(), typ, functools.partial(to_channel, name))
-    bus.subscribe(keys.EBRAKE.for_every_vehicle(), EmergencyBrake, ebrake_to_channel)
+        bus.subscribe(topic.for_every_vehicle(), typ, functools.partial(to_channel, name), vehicles=by_vehicle)
+    bus.subscribe(keys.EBRAKE.for_every_vehicle(), EmergencyBrake, ebrake_to_channel, vehicles=by_vehicle)

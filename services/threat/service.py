@@ -109,8 +109,9 @@ class ThreatService:
             self.bus.subscribe(keys.STATE.for_vehicle(vid), VehicleState, vt.on_state)
             self.bus.subscribe(keys.OBSTACLES.for_vehicle(vid), PerceivedObstacles, vt.on_obstacles)
         else:  # fleet mode: one subscriber (one thread) per topic for every vehicle, not two per vehicle
-            self.bus.subscribe(keys.STATE.for_every_vehicle(), VehicleState, self._on_state)
-            self.bus.subscribe(keys.OBSTACLES.for_every_vehicle(), PerceivedObstacles, self._on_obstacles)
+            self.bus.subscribe(keys.STATE.for_every_vehicle(), VehicleState, self._on_state, vehicles=self.vehicles)
+            self.bus.subscribe(keys.OBSTACLES.for_every_vehicle(), PerceivedObstacles, self._on_obstacles,
+                               vehicles=self.vehicles)
         self._loop.start()
 
     def stop(self) -> None:

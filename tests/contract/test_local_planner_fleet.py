@@ -3,8 +3,8 @@ vehicles subscribes once per topic for every vehicle and hands each message to i
 
 The real `python -m services.local_planner --vehicle f1 --vehicle f2` process against a test session that
 plays every other service for three vehicles: each served vehicle is planned for from its own inputs, an
-e-brake stops that vehicle only and at once, a vehicle it does not serve gets nothing, and a malformed message
-on one vehicle's key is dropped with a log line while both go on. Behaviour only, no timings.
+e-brake stops that vehicle only and at once, a vehicle it does not serve gets nothing (its messages are not even
+decoded), and a malformed message on one vehicle's key is dropped with a log line while both go on. Behaviour only, no timings.
 """
 
 from __future__ import annotations
@@ -104,11 +104,15 @@ def test_a_malformed_message_on_one_vehicles_key_is_dropped_and_both_go_on(fleet
     class Case:  # the shape tests/service_process.wait_dropped reads
         name, words = "broken JSON", "JSON"
 
+    other = bus.session.declare_publisher(keys.PATH.for_vehicle(OTHER))
+    other.put(b"{not json")  # another process's vehicle: skipped unread, never logged as a drop
+    other.undeclare()
     key = keys.PATH.for_vehicle("f1")
     raw = bus.session.declare_publisher(key)
     raw.put(b"{not json")
     raw.undeclare()
     wait_dropped(log_path, key, [Case()], proc)
+    assert keys.PATH.for_vehicle(OTHER) not in log_path.read_text()
     marks = {v: len(trajs[v]) for v in SERVED}
     time.sleep(0.5)
     assert proc.poll() is None
