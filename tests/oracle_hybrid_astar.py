@@ -18,7 +18,6 @@ from services.global_planner.strategies.grid_search import rows_worst_at
 from services.global_planner.strategies.hybrid_astar import (_ANALYTIC_MAX_INTERVAL, _ANALYTIC_SPACING, _H_WEIGHT,
                                                               _RS_HEURISTIC_RADII, _STEER_COST, _Leg)
 from services.global_planner.strategies.pieces import Piece
-from services.global_planner.strategies.base import PlanError
 
 
 class PythonLeg(_Leg):
@@ -71,10 +70,10 @@ class PythonLeg(_Leg):
             closed.add(key)
             expanded += 1
             if expanded % 64 == 0 and self._out_of_time():
-                self._python_give_up(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
+                self._refuse(expanded, f"the time budget ({p.time_budget_s:g} s) ran out")
             if expanded > self.cap:
                 what = "max_expansions" if self.cap == p.max_expansions else "half of max_expansions"
-                self._python_give_up(expanded, f"{what}={p.max_expansions} reached")
+                self._refuse(expanded, f"{what}={p.max_expansions} reached")
             hx = h(x, y, float(thetas[b]))
             interval = min(max(int(hx / (_ANALYTIC_SPACING * step)), 1), _ANALYTIC_MAX_INTERVAL)
             if expanded % interval == 0:
@@ -117,17 +116,8 @@ class PythonLeg(_Leg):
                 g_of.append(g)
                 heapq.heappush(heap, (f, counter, len(xs) - 1))
                 counter += 1
-        self._python_give_up(expanded, "every pose reachable from the start was searched", unreachable=True)
+        self._refuse(expanded, "every pose reachable from the start was searched", unreachable=True)
 
-
-    def _python_give_up(self, expanded: int, why: str, unreachable: bool = False):
-        self.stats["expanded_nodes"] += expanded
-        g = self.real_goal
-        what = "is unreachable" if unreachable else "was not reached"
-        err = PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}, psi {g[2]:.2f}) {what}: {why} "
-                        f"({expanded} nodes expanded)")
-        err.stats = dict(self.stats)
-        raise err
 
     def _python_chain(self, node, xs, ys, bins, dirs, curvs, parents, thetas) -> list[Piece]:
         out = []

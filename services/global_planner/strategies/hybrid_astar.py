@@ -592,9 +592,12 @@ class _Leg(_Checks):
         return self.inp.clock is not None and self.inp.clock() > self.deadline
 
     def _give_up(self, search: lattice_search.Search, why: str, unreachable: bool = False):
-        expanded = search.expanded
-        self.stats["expanded_nodes"] += expanded
         self.stats["analytic_attempts"] += int(search.state[lattice_search.S_SKIPPED])
+        self._refuse(search.expanded, why, unreachable)
+
+    def _refuse(self, expanded: int, why: str, unreachable: bool = False):
+        """Raise the PlanError that names the goal, why the search stopped and how far it got."""
+        self.stats["expanded_nodes"] += expanded
         g = self.real_goal
         what = "is unreachable" if unreachable else "was not reached"
         err = PlanError(f"{self.goal_name} ({g[0]:.2f}, {g[1]:.2f}, psi {g[2]:.2f}) {what}: {why} "
