@@ -22,6 +22,8 @@ from typing import Sequence
 
 import numpy as np
 
+from benchmarks.markdown import table
+
 BENCH_BEGIN = "<!-- benchmarks: begin (steerstack evaluate --results) -->"
 BENCH_END = "<!-- benchmarks: end -->"
 
@@ -75,12 +77,6 @@ def _f(value: float | None, digits: int = 3) -> str:
 def _against(value: float, limit: float, at_most: bool = True) -> str:
     met = value <= limit if at_most else value >= limit
     return f"{value:.2f} ({'<=' if at_most else '>='} {limit:g}: {'met' if met else 'NOT met'})"
-
-
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
 
 
 def suite_rows(results: Sequence, traces: Sequence, paper_p50_ms: float | None) -> list[list[str]]:
@@ -170,13 +166,13 @@ def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str)
         "",
         "### Planner cycle (`steerstack bench planner`), ms",
         "",
-        _table(["case, candidates", "steps", "cycle p50", "p99", "max", "unpreempted p99", "preempted",
+        table(["case, candidates", "steps", "cycle p50", "p99", "max", "unpreempted p99", "preempted",
                 "reference p50", "p50 / ref", "p99 / ref", "CPU p50 / p99 over ref CPU p50", "p99 / paper p50",
                 "command"], planner_rows),
         "",
         "### Threat core (`steerstack bench threat`), ms",
         "",
-        _table(["obstacles", "tile p50", "assessment p50", "tile + assessment p50", "p99",
+        table(["obstacles", "tile p50", "assessment p50", "tile + assessment p50", "p99",
                 "planner paper p50 (same run)", "p99 / planner p50", "p99 / planner bench paper p50",
                 "command"], threat_rows),
         "",
@@ -186,7 +182,7 @@ def render(bench: dict, results: Sequence, traces: Sequence, suite_command: str)
         f"({_f(paper_p50)} ms) above; each run's real-time factor (simulated over its own wall time). "
         + evaluator_line(results, traces),
         "",
-        _table(["scenario", "runs", "cycle p50", "cycle p99", "p99 / paper p50", "real time x per seed",
+        table(["scenario", "runs", "cycle p50", "cycle p99", "p99 / paper p50", "real time x per seed",
                 "slowest run"], suite_rows(results, traces, paper_p50)),
         BENCH_END,
     ]

@@ -36,6 +36,7 @@ import msgspec
 import numpy as np
 
 from benchmarks import bench_figures
+from benchmarks.markdown import table
 from benchmarks.closed_loop import RunTrace
 from benchmarks.scenario_plot import plot_scenario
 from benchmarks.suite import (PLANNERS, Result, criteria_of, family_counts, family_of, generate_worlds,
@@ -123,12 +124,6 @@ def _count(items) -> dict[str, int]:
     return out
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines)
-
-
 def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, command: str,
            scenarios: Sequence[Scenario]) -> str:
     sim_s, wall_s = sum(t.sim_s for t in traces), sum(t.wall_s for t in traces)
@@ -150,7 +145,7 @@ def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, co
         "",
         "## Headline",
         "",
-        _table(["planner", "success (pass)", "completed", "runs with collision", "min clearance m",
+        table(["planner", "success (pass)", "completed", "runs with collision", "min clearance m",
                 "mean RMS deviation m", "mean terminal error m (truth)", "mean terminal error m (estimate)",
                 "mean localization error at rest m", "mean terminal heading rad", "false completions",
                 "mean time s (completed)", "cycle p50 ms", "cycle p99 ms", "slowest run (real time)"],
@@ -171,18 +166,18 @@ def render(results: Sequence[Result], traces: Sequence[RunTrace], seeds: int, co
         "",
         "## Per scenario",
         "",
-        _table(["scenario", "planner", "pass", "outcomes", "min clearance m", "RMS dev m", "final error m (truth)",
+        table(["scenario", "planner", "pass", "outcomes", "min clearance m", "RMS dev m", "final error m (truth)",
                 "final error m (estimate)", "false compl.", "e-brakes", "time s", "why not (any seed)"],
                scenario_rows(results)),
         "",
         "## Pass criteria",
         "",
-        _table(["scenario", "tests", "criterion beyond outcome / collision / false completion"],
+        table(["scenario", "tests", "criterion beyond outcome / collision / false completion"],
                [[sc.name, c.what, _criterion_text(c)] for sc in scenarios for c in [criteria_of(sc)]]),
         "",
         "## Every run",
         "",
-        _table(["scenario", "planner", "seed", "outcome", "pass", "time s", "min clr m", "RMS dev m", "max dev m",
+        table(["scenario", "planner", "seed", "outcome", "pass", "time s", "min clr m", "RMS dev m", "max dev m",
                 "final m (truth)", "final m (est.)", "loc. err. m", "final rad", "false compl.", "e-brakes",
                 "overshoot m", "steer rev.", "p99 ms", "real time x"],
                [[m.scenario, m.planner, str(m.seed), m.outcome, "yes" if r.passed else "no", _f(m.time_s, 1),
@@ -259,15 +254,15 @@ def render_generated(results: Sequence[Result], traces: Sequence[RunTrace], coun
         "route (reason `blocked`, or a baseline's `no_feasible_trajectory`), the vehicle at rest, no collision, "
         "or when it completed through a replan round the blockage (more than one route driven), no collision.",
         "",
-        _table(header, generated_rows(results, by_family=False)),
+        table(header, generated_rows(results, by_family=False)),
         "",
         "### Per family",
         "",
-        _table(["family"] + header, generated_rows(results, by_family=True)),
+        table(["family"] + header, generated_rows(results, by_family=True)),
         "",
         f"### Failing runs ({len(failing)})",
         "",
-        _table(["world", "planner", "seed", "outcome", "mission reason", "why not", "max dev m", "final m"],
+        table(["world", "planner", "seed", "outcome", "mission reason", "why not", "max dev m", "final m"],
                [[m.scenario, m.planner, str(m.seed), m.outcome, m.reason[:80], "; ".join(r.why)[:120],
                  _f(m.max_path_deviation_m), _f(m.final_position_error_m)]
                 for r in sorted(failing, key=lambda r: PLANNERS.index(r.metrics.planner)) for m in [r.metrics]])
@@ -381,10 +376,10 @@ def render_crossings(runs: Sequence[CrossingRun], seeds: int, command: str) -> s
         "distance from the true footprint to any actor's disk over the run (every 50 Hz sample), the least over "
         "seeds; *pass*: the scenario's `[criteria]`.",
         "",
-        _table(["implementation", "pass", "collisions", "e-brakes", "mean time lost s", "min actor clearance m",
+        table(["implementation", "pass", "collisions", "e-brakes", "mean time lost s", "min actor clearance m",
                 "total time lost s"], crossing_rows(runs, by_scenario=False)),
         "",
-        _table(["scenario", "implementation", "pass", "collisions", "e-brakes", "mean time lost s",
+        table(["scenario", "implementation", "pass", "collisions", "e-brakes", "mean time lost s",
                 "min actor clearance m", "time lost per seed s", "e-brakes per seed", "why not (any seed)"],
                crossing_rows(runs, by_scenario=True)),
     ]
@@ -445,12 +440,12 @@ def crossings_command(threats: Sequence[str] | None, seeds: int | None, jobs_fla
         header = (["scenario"] if by_scenario else []) + ["implementation", "pass", "coll", "e-brakes",
                                                            "mean lost s", "min actor clr m"]
         header += ["lost per seed s", "e-brakes per seed", "why not"] if by_scenario else ["total lost s"]
-        table = Table(title="crossings" + (" per scenario" if by_scenario else ""))
+        shown = Table(title="crossings" + (" per scenario" if by_scenario else ""))
         for col in header:
-            table.add_column(col)
+            shown.add_column(col)
         for row in crossing_rows(runs, by_scenario):
-            table.add_row(*row)
-        console.print(table)
+            shown.add_row(*row)
+        console.print(shown)
     if out is not None:
         flags = "".join(f" --threat {t}" for t in threats or [])
         flags += f" --seeds {seeds}" if seeds is not None else ""
