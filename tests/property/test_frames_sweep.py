@@ -82,8 +82,9 @@ def run_framed(c, levels: int, shortcut: bool, step_frame=None, region: bool = F
     fp = c["fp"]
     if region:
         index = kernels.empty_index(stack, levels)
-        kernels.index_region(stack, 0, int(step_frame.max(initial=0)) + 1, c["tx"], c["ty"], fp.reach,
-                             float(c["cx"]), float(c["cy"]), float(c["res"]), index.sat, index.row_max, index.box)
+        kernels.index_region(stack, 0, int(step_frame.max(initial=0)) + 1, c["tx"], c["ty"], *trig(c["tpsi"]), fp.x,
+                             fp.y, fp.reach, float(c["cx"]), float(c["cy"]), float(c["res"]), index.sat, index.row_max,
+                             index.col_max, index.box)
     else:
         index = kernels.tile_index(stack, levels)
     n_c = c["tx"].shape[0]

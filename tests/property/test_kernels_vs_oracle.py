@@ -169,8 +169,9 @@ def run_sweep_kernel(c, shortcut: bool, region: bool = False):
     tile = np.ascontiguousarray(c["tile"])
     if region:
         index = kernels.empty_index(kernels.as_stack(tile), fp.levels)
-        kernels.index_region(index.tiles, 0, 1, c["tx"], c["ty"], fp.reach, float(c["cx"]), float(c["cy"]),
-                             float(c["res"]), index.sat, index.row_max, index.box)
+        kernels.index_region(index.tiles, 0, 1, c["tx"], c["ty"], *trig(c["tpsi"]), fp.x, fp.y, fp.reach,
+                             float(c["cx"]), float(c["cy"]), float(c["res"]), index.sat, index.row_max, index.col_max,
+                             index.box)
     else:
         index = kernels.tile_index(tile, fp.levels)
     n_c = c["tx"].shape[0]
@@ -256,13 +257,21 @@ def test_index_region_is_the_poses_window_grown_by_the_reach():
     tile[0, 0] = 1.0  # outside the window: not counted
     index = kernels.empty_index(kernels.as_stack(tile), 2)
     xs, ys = np.array([[0.5, 1.5]]), np.array([[0.2, 0.2]])
-    cells = kernels.index_region(index.tiles, 0, 1, xs, ys, 1.0, 0.0, 0.0, 1.0, index.sat, index.row_max, index.box)
-    assert index.box.tolist() == [1, 2, 7, 8] and cells == 56
+    east, north = (np.array([[1.0, 1.0]]), np.array([[0.0, 0.0]])), (np.array([[0.0, 0.0]]), np.array([[1.0, 1.0]]))
+    body_x, body_y = np.array([0.0, 4.0, 4.0, 0.0]), np.array([-1.0, -1.0, 1.0, 1.0])  # 4 m x 2 m
+    cells = kernels.index_region(index.tiles, 0, 1, xs, ys, *east, body_x, body_y, 1.0, 0.0, 0.0, 1.0, index.sat,
+                                 index.row_max, index.col_max, index.box)
+    assert index.box.tolist() == [1, 2, 7, 8, 0] and cells == 56  # facing east: no column table
     assert index.sat[0, 7, 8] == 1  # the one non-free cell in the window
+    # Facing north the two poses save (1 - 0) * (4 - 2) / 1 = 2 lines each: the column table pays only when
+    # 4 lines * COLUMN_TABLE_LINE_COST >= 56 cells * 2 levels.
+    kernels.index_region(index.tiles, 0, 1, xs, ys, *north, body_x, body_y, 1.0, 0.0, 0.0, 1.0, index.sat,
+                         index.row_max, index.col_max, index.box)
+    assert index.box[4] == (4 * kernels.COLUMN_TABLE_LINE_COST >= 56 * 2)
     far = np.array([[40.0, 41.0]])  # no pose near the tile: an empty window
-    assert kernels.index_region(index.tiles, 0, 1, far, far, 1.0, 0.0, 0.0, 1.0, index.sat, index.row_max,
-                                index.box) == 0
-    assert index.box.tolist() == [0, 0, 0, 0]
+    assert kernels.index_region(index.tiles, 0, 1, far, far, *north, body_x, body_y, 1.0, 0.0, 0.0, 1.0, index.sat,
+                                index.row_max, index.col_max, index.box) == 0
+    assert index.box.tolist() == [0, 0, 0, 0, 0]
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

@@ -100,14 +100,14 @@ def trig(tpsi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def run_kernel(c, levels: int, shortcut: bool, box: tuple | None = None):
     """The sweep over the whole tile's index at `levels` (1: the bare tile as a one-level table), or over the
-    index of the window `box` (r0, c0, n_rows, n_cols) only."""
+    index of the window `box` (r0, c0, n_rows, n_cols, column table built or not) only."""
     tile = np.ascontiguousarray(c["tile"])
     if box is None:
         index = kernels.tile_index(tile, levels)
     else:
         index = kernels.empty_index(kernels.as_stack(tile), levels)
         index.box[:] = box
-        kernels.index_box(index.tiles, 0, 1, index.sat, index.row_max, index.box)
+        kernels.index_box(index.tiles, 0, 1, index.sat, index.row_max, index.col_max, index.box)
     n_c = c["tx"].shape[0]
     out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
     fp = c["fp"]
@@ -118,10 +118,11 @@ def run_kernel(c, levels: int, shortcut: bool, box: tuple | None = None):
 
 
 @st.composite
-def windows(draw, rows: int, cols: int) -> tuple[int, int, int, int]:
-    """A window of a rows x cols tile: anywhere, down to one cell, or empty."""
+def windows(draw, rows: int, cols: int) -> tuple[int, int, int, int, int]:
+    """A window of a rows x cols tile: anywhere, down to one cell, or empty; its column table built or not (the
+    steep poses then read their columns from the tile)."""
     r0, c0 = draw(st.integers(0, rows)), draw(st.integers(0, cols))
-    return r0, c0, draw(st.integers(0, rows - r0)), draw(st.integers(0, cols - c0))
+    return r0, c0, draw(st.integers(0, rows - r0)), draw(st.integers(0, cols - c0)), draw(st.integers(0, 1))
 
 
 @SETTINGS
@@ -170,6 +171,22 @@ def test_row_max_table_holds_the_maxima_of_every_power_of_two_span(t, levels):
         for c in range(cols - w + 1):
             assert np.array_equal(row_max[k * rows : (k + 1) * rows, c][kept], clean[kept, c : c + w].max(axis=1))
     assert sat[1:, 1:].tolist() == busy.cumsum(0).cumsum(1).tolist() and not sat[0].any() and not sat[:, 0].any()
+
+
+@SETTINGS
+@given(tiles(), st.integers(1, 7))
+def test_column_max_table_holds_the_maxima_of_every_power_of_two_span(t, levels):
+    """The steep poses' table: the row table's, of the tile's columns (window column q at k * cols + q)."""
+    tile, _, _, _, _ = t
+    rows, cols = tile.shape
+    col_max = kernels.tile_index(np.ascontiguousarray(tile), levels).col_max[0]
+    clean = np.where(np.isnan(tile), np.float32(1.0), tile)
+    kept = (~(tile == 0.0)).any(axis=0)  # the columns the sweep reads
+    assert np.array_equal(col_max[:cols][kept], tile.T[kept], equal_nan=True)
+    for k in range(1, levels):
+        w = 1 << k
+        for r in range(rows - w + 1):
+            assert np.array_equal(col_max[k * cols : (k + 1) * cols, r][kept], clean[r : r + w, kept].max(axis=0))
 
 
 def separation(a: np.ndarray, b: np.ndarray) -> float:

@@ -145,12 +145,12 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
     if n == 0:
         return -1, math.nan, math.nan
     if index_reach > 0.0:
-        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], index_reach, cx, cy, res, index.sat, index.row_max,
-                             index.box)
+        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], tc[:n], ts[:n], fp.x, fp.y, index_reach, cx, cy, res,
+                             index.sat, index.row_max, index.col_max, index.box)
     blocked = np.flatnonzero(~_free(tx[:n], ty[:n], tc[:n], ts[:n], tile, index, fp))
     if index_reach > 0.0 and blocked.shape[0] > 0 and corridor_m > 0.0:
-        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], index_reach + corridor_m, cx, cy, res, index.sat,
-                             index.row_max, index.box)
+        kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], tc[:n], ts[:n], fp.x, fp.y, index_reach + corridor_m,
+                             cx, cy, res, index.sat, index.row_max, index.col_max, index.box)
     n_off = offsets.shape[0]
     for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
         poses = blocked[lo : lo + POSES_PER_ROUND]

@@ -15,14 +15,18 @@ change is too large for it). The headings' cosines and sines are kept for the sw
 compute them again per point.
 
 The sweep (docs/paper-readings.md, Stage 6) reads every cell the body
-rectangle covers at a trajectory point, row by row: per tile row the body's
-leftmost and rightmost point in that row give a column interval, and its
+rectangle touches at a trajectory point, a line at a time: per tile row the
+body's leftmost and rightmost point in that row give a column interval, and its
 maximum is two reads of a per-row range-maximum table, so a pose costs
-O(rows it spans), not O(cells it covers).
+O(rows it spans), not O(cells it covers). A pose spanning more rows than
+columns (steep) is read by columns instead: the same code on the transposed
+tile, index and corners, through a per-column table; the rule (every cell whose
+closed square meets the body) is symmetric, so the orientation changes no cell.
 
-The table is built per cycle only over the window of the tile the poses to be swept can reach
-(`index_region`: their bounding box grown by the body's reach), not the whole tile; a cell outside the
-window is read from the tile itself, so any window gives the same bits (the window only saves time).
+The tables are built per cycle only over the window of the tile the poses to be swept can reach
+(`index_region`: their bounding box grown by the body's reach), not the whole tile, the column table only
+when the steep poses pay for it; a cell outside the window, or a column without its table, is read from the
+tile itself, so any window gives the same bits (the window and the tables only save time).
 
 Exact shortcut: the index also holds a summed-area table of the window's
 non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
@@ -54,22 +58,30 @@ STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route cor
 _S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _C2, _C4, _C6, _C8, _C10 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0
 ROTATION_MAX_RAD = 0.1  # larger heading changes per step take libm's cos and sin of the heading itself
+# One line read of the sweep costs about as much as building this many cells of one level of a table (measured
+# on the parking garage's reversing cycles: 6-7 ns a line, 0.2-0.4 ns a cell and level): `index_region` builds
+# the column table when the steep poses save more than that.
+COLUMN_TABLE_LINE_COST = 20.0
 
 
 class TileIndex(NamedTuple):
     """A tile as the sweep reads it (`index_region` builds it for a cycle's poses).
 
     Frame f of a stack: its cells `tiles[f]`, and over the window `box` = (r0, c0, n_rows, n_cols) of tile
-    cells its row-max table and its free-cell integral, indexed relative to the window's corner. Rows and
-    columns outside the window are read from `tiles` itself."""
+    cells its row-max table, its column-max table (when built: box[4] == 1) and its free-cell integral, indexed
+    relative to the window's corner. Cells outside the window, and the columns of a window whose column table
+    was not built, are read from `tiles` itself."""
 
     tiles: np.ndarray  # (frames, rows, cols) float32
     # (frames, levels * rows, cols) float32: level k, window row q at k * rows + q, holds
     # max(tile[r0 + q, c0 + c : c0 + c + 2**k]) for c < n_cols - 2**k + 1 (level 0 the tile itself), in the window
     # rows with a non-free cell (the sweep reads no other row: the integral says it is all 0.0).
     row_max: np.ndarray
+    # (frames, levels * cols, rows) float32: the same for the window's columns, level k, window column q at
+    # k * cols + q, holding max(tile[r0 + r : r0 + r + 2**k, c0 + q]); read by the sweep of steep poses.
+    col_max: np.ndarray
     sat: np.ndarray  # (frames, rows + 1, cols + 1) int32: [f, q, c] = non-free cells in the window's [:q, :c]
-    box: np.ndarray  # (4,) int64: r0, c0, n_rows, n_cols
+    box: np.ndarray  # (5,) int64: r0, c0, n_rows, n_cols, 1 when col_max is built over the window (else 0)
 
 
 def row_levels(max_cells: int) -> int:
@@ -86,16 +98,18 @@ def empty_index(stack: np.ndarray, levels: int) -> TileIndex:
     """Unbuilt buffers of an index of a (frames, rows, cols) stack (`index_region` fills them)."""
     frames, rows, cols = stack.shape
     return TileIndex(stack, np.empty((frames, levels * rows, cols), np.float32),
-                     np.empty((frames, rows + 1, cols + 1), np.int32), np.zeros(4, np.int64))
+                     np.empty((frames, levels * cols, rows), np.float32),
+                     np.empty((frames, rows + 1, cols + 1), np.int32), np.zeros(5, np.int64))
 
 
 def tile_index(tile: np.ndarray, levels: int) -> TileIndex:
-    """The whole of a C-contiguous float32 tile (rows, cols) or stack (frames, rows, cols) indexed, every frame:
-    what the sweep reads for any pose (tests and tools; a cycle indexes its poses' window, `index_region`)."""
+    """The whole of a C-contiguous float32 tile (rows, cols) or stack (frames, rows, cols) indexed, every frame,
+    both tables: what the sweep reads for any pose (tests and tools; a cycle indexes its poses' window,
+    `index_region`)."""
     stack = as_stack(tile) if tile.ndim == 2 else tile
     index = empty_index(stack, levels)
-    index.box[:] = (0, 0, stack.shape[1], stack.shape[2])
-    index_box(stack, 0, stack.shape[0], index.sat, index.row_max, index.box)
+    index.box[:] = (0, 0, stack.shape[1], stack.shape[2], 1)
+    index_box(stack, 0, stack.shape[0], index.sat, index.row_max, index.col_max, index.box)
     return index
 
 
@@ -147,29 +161,74 @@ def _index_frame(src, f, sat, row_max, r0, c0, nr, nc):  # pragma: no cover - co
 
 
 @nb.njit(cache=True, nogil=True)
-def index_box(stack, lo, hi, sat, row_max, box):  # pragma: no cover - compiled
-    """Index frames lo..hi-1 of the stack over the window `box` (r0, c0, n_rows, n_cols; inside the tile)."""
+def _index_columns(src, f, sat, col_max, r0, c0, nr, nc):  # pragma: no cover - compiled
+    """Frame f's column-max table over the window (see TileIndex), from its free-cell integral (built first):
+    the window columns with a non-free cell, level 0 the column itself, levels k >= 1 reading NaN as 1.0."""
+    cols = src.shape[2]
+    levels = col_max.shape[1] // cols
+    for q in range(nc):
+        if sat[f, nr, q + 1] == sat[f, nr, q]:
+            continue  # no non-free cell in this window column: the sweep reads 0.0 for it
+        dst = col_max[f, q]
+        for r in range(nr):
+            dst[r] = src[f, r0 + r, c0 + q]
+        for k in range(1, levels):
+            h = 1 << (k - 1)
+            n = nr - (1 << k) + 1
+            if n <= 0:
+                break
+            a = col_max[f, (k - 1) * cols + q, :n]
+            b = col_max[f, (k - 1) * cols + q, h : h + n]
+            d = col_max[f, k * cols + q, :n]
+            if k == 1:
+                for r in range(n):
+                    x = a[r]
+                    y = b[r]
+                    x = np.float32(1.0) if x != x else x
+                    y = np.float32(1.0) if y != y else y
+                    d[r] = x if x > y else y
+            else:
+                for r in range(n):
+                    x = a[r]
+                    y = b[r]
+                    d[r] = x if x > y else y
+
+
+@nb.njit(cache=True, nogil=True)
+def index_box(stack, lo, hi, sat, row_max, col_max, box):  # pragma: no cover - compiled
+    """Index frames lo..hi-1 of the stack over the window `box` (r0, c0, n_rows, n_cols; inside the tile), the
+    column table too when box[4] is 1."""
     for f in range(lo, hi):
         _index_frame(stack, f, sat, row_max, box[0], box[1], box[2], box[3])
+        if box[4] == 1:
+            _index_columns(stack, f, sat, col_max, box[0], box[1], box[2], box[3])
 
 
 @nb.njit(cache=True, nogil=True)
 def index_region(  # pragma: no cover - compiled
     stack, lo, hi,                  # (frames, rows, cols) float32; the frames lo..hi-1 to index
     xs, ys,                         # (m, p) every pose to be swept (rear axle) [m]
+    cs, ss,                         # (m, p) cos and sin of their headings
+    fp_x, fp_y,                     # footprint points, rear-axle frame [m]: the body is the rectangle they span
     reach,                          # how far from its rear axle a pose's body reaches [m]
     tile_cx, tile_cy, res,
-    sat, row_max, box,              # a TileIndex's buffers; box (4,) int64 is set to the window
+    sat, row_max, col_max, box,     # a TileIndex's buffers; box (5,) int64 is set to the window
 ):
     """Index frames lo..hi-1 over the window of tile cells within `reach` (plus two cells for rounding) of the
     poses' bounding box, cut to the tile: every cell the sweep can read at these poses, and the free-window
-    shortcut's pixel windows. Returns the number of window cells (0: no pose near the tile)."""
+    shortcut's pixel windows. The column table too when the steep poses save more line reads than building it
+    costs (`COLUMN_TABLE_LINE_COST`: speed only, the sweep reads the same cells either way). Returns the number
+    of window cells (0: no pose near the tile)."""
     rows = stack.shape[1]
     cols = stack.shape[2]
+    levels = row_max.shape[1] // rows
     x_lo = np.inf
     x_hi = -np.inf
     y_lo = np.inf
     y_hi = -np.inf
+    # Lines a pose sweeps by columns instead of rows saves: its rows minus its columns, (|s| - |c|)(L - W) / res.
+    aspect = ((fp_x.max() - fp_x.min()) - (fp_y.max() - fp_y.min())) / res
+    saved = 0.0
     for i in range(xs.shape[0]):
         for k in range(xs.shape[1]):
             x = xs[i, k]
@@ -178,6 +237,7 @@ def index_region(  # pragma: no cover - compiled
             x_hi = max(x_hi, x)
             y_lo = min(y_lo, y)
             y_hi = max(y_hi, y)
+            saved += max((abs(ss[i, k]) - abs(cs[i, k])) * aspect, 0.0)
     half_w = cols * res / 2.0
     half_h = rows * res / 2.0
     r0 = rows
@@ -194,17 +254,14 @@ def index_region(  # pragma: no cover - compiled
         r0 = int(max(v_lo, 0.0)) if v_lo < rows else rows
         r1 = int(min(v_hi, rows - 1.0)) if v_hi >= 0.0 else -1
     if r1 < r0 or c1 < c0:
-        box[0] = 0
-        box[1] = 0
-        box[2] = 0
-        box[3] = 0
+        box[:] = 0
         return 0
     box[0] = r0
     box[1] = c0
     box[2] = r1 - r0 + 1
     box[3] = c1 - c0 + 1
-    for f in range(lo, hi):
-        _index_frame(stack, f, sat, row_max, box[0], box[1], box[2], box[3])
+    box[4] = 1 if saved * COLUMN_TABLE_LINE_COST >= box[2] * box[3] * levels else 0
+    index_box(stack, lo, hi, sat, row_max, col_max, box)
     return box[2] * box[3]
 
 
@@ -284,10 +341,11 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3,
                v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell of frame f the convex quadrilateral (pixel coordinates, corners in order)
-    covers; cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's
-    extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): from the
-    index inside its window, from the tile outside it (`inside`: every row interval is in the window and the
-    tile, known before)."""
+    touches; cells off the tile read 1.0. Row r reads columns ceil(lo) - 1..floor(hi), lo/hi the quadrilateral's
+    extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): every cell
+    whose closed square meets the body. From the index inside its window, from the tile outside it (`inside`:
+    every row interval is in the window and the tile, known before). The sweep of a steep pose calls it on the
+    transposed tile, index and corners (`sweep_candidates`): its rows are then the tile's columns."""
     rows = stack.shape[1]
     cols = stack.shape[2]
     br0 = box[0]
@@ -299,10 +357,11 @@ def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2
     bu, bv, bq, bk = _edge(u1, v1, u2, v2)
     cu, cv, cq, ck = _edge(u2, v2, u3, v3)
     du, dv, dq, dk = _edge(u3, v3, u0, v0)
-    r_first = int(math.floor(min(min(v0, v1), min(v2, v3))))
+    # ceil(x) - 1 as -floor(-x) - 1 (the same integer): numba's ceil is a libm call, its floor is not.
+    r_first = -int(math.floor(-min(min(v0, v1), min(v2, v3)))) - 1
     r_last = int(math.floor(max(max(v0, v1), max(v2, v3))))
     c_k = 0.0
-    # v = r_first <= every corner's v: an edge meets that line only at a corner, which the corner checks read.
+    # v = r_first is above every corner: no edge meets that line.
     lo_top, hi_top = math.inf, -math.inf
     for r in range(r_first, r_last + 1):
         t = float(r + 1)
@@ -317,7 +376,7 @@ def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2
         lo, hi = _corner_in_row(u1, v1, r, lo, hi)
         lo, hi = _corner_in_row(u2, v2, r, lo, hi)
         lo, hi = _corner_in_row(u3, v3, r, lo, hi)
-        c0 = int(math.floor(lo))
+        c0 = -int(math.floor(-lo)) - 1
         c1 = int(math.floor(hi))
         if inside:
             q = r - br0
@@ -452,7 +511,7 @@ def sweep_candidates(  # pragma: no cover - compiled
     traj_x, traj_y,                 # (Nc, n_steps+1) rollouts; points 1..n_steps are swept
     traj_cos, traj_sin,             # (Nc, n_steps+1) cos and sin of their headings
     n_steps,
-    tiles, row_max, sat, box,       # a TileIndex
+    tiles, row_max, col_max, sat, box,  # a TileIndex
     step_frame,                     # (n_steps,) int64: the frame swept point k + 1 reads (core/frames.py)
     tile_cx, tile_cy, res,
     fp_x, fp_y,                     # footprint points, rear-axle frame [m]: the body is the rectangle they span
@@ -464,8 +523,8 @@ def sweep_candidates(  # pragma: no cover - compiled
     rows = tiles.shape[1]
     cols = tiles.shape[2]
     levels = row_max.shape[1] // rows
-    level_of = np.zeros(cols + 1, np.int64)  # the table level an interval of n cells is read at
-    for n in range(2, cols + 1):
+    level_of = np.zeros(max(rows, cols) + 1, np.int64)  # the table level an interval of n cells is read at
+    for n in range(2, level_of.shape[0]):
         k = level_of[n - 1]
         level_of[n] = k + 1 if k + 1 < levels and (2 << k) <= n else k
     half_w = cols * res / 2.0  # B
@@ -476,6 +535,16 @@ def sweep_candidates(  # pragma: no cover - compiled
     br1 = br0 + box[2] - 1  # the window's last row and column
     bc1 = bc0 + box[3] - 1
     x_lo, x_hi, y_lo, y_hi = fp_x.min(), fp_x.max(), fp_y.min(), fp_y.max()
+    # A steep pose is swept along the columns: the row sweep of the transposed tile (views), through the column
+    # table when built; else every column read from the tile (an empty window).
+    tiles_t = tiles.transpose(0, 2, 1)
+    sat_t = sat.transpose(0, 2, 1)  # the transposed tile's free-cell integral is the integral transposed
+    box_t = np.zeros(5, np.int64)
+    if box[4] == 1:
+        box_t[0] = box[1]
+        box_t[1] = box[0]
+        box_t[2] = box[3]
+        box_t[3] = box[2]
     for i in range(traj_x.shape[0]):
         c_max = -1.0
         i_max = 0
@@ -540,7 +609,14 @@ def sweep_candidates(  # pragma: no cover - compiled
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                c_k = _body_cost(tiles, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
+                # Swept along whichever of rows and columns it spans fewer of (a steep pose by columns): the
+                # same cells either way (docs/paper-readings.md, Stage 6), fewer lines.
+                if max(max(v0, v1), max(v2, v3)) - min(min(v0, v1), min(v2, v3)) > (
+                        max(max(u0, u1), max(u2, u3)) - min(min(u0, u1), min(u2, u3))):
+                    c_k = _body_cost(tiles_t, col_max, sat_t, f, box_t, inside and box[4] == 1, level_of, v0, u0, v1,
+                                     u1, v2, u2, v3, u3)
+                else:
+                    c_k = _body_cost(tiles, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3, v3)
                 hit = c_k > 0.0
             if c_k > c_max:
                 c_max = c_k
@@ -582,7 +658,8 @@ def warm_up() -> None:
     stack = np.zeros((2, 4, 4), np.float32)
     for frames in (stack, np.frombuffer(stack.tobytes(), np.float32).reshape(stack.shape)):  # in process, wire
         index = empty_index(frames, 2)
-        index_region(frames, 0, 2, tx, ty, 0.1, 0.0, 0.0, 0.1, index.sat, index.row_max, index.box)
-        index_box(frames, 0, 2, index.sat, index.row_max, index.box)
+        index_region(frames, 0, 2, tx, ty, tc, ts, fp, fp, 0.1, 0.0, 0.0, 0.1, index.sat, index.row_max,
+                     index.col_max, index.box)
+        index_box(frames, 0, 2, index.sat, index.row_max, index.col_max, index.box)
         sweep_candidates(tx, ty, tc, ts, n, *index, np.zeros(n, np.int64), 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0,
                          True, 0.5, *outs)

@@ -594,8 +594,8 @@ class Planner:
             frame_of = step_frames(tile, n_steps, opt.dt_s)
             n_frames = int(frame_of.max(initial=0)) + 1
         # The frames the steps read, over the window the rollouts' bodies reach.
-        kernels.index_region(index.tiles, 0, n_frames, tx, ty, fp.reach, cx, cy, res, index.sat, index.row_max,
-                             index.box)
+        kernels.index_region(index.tiles, 0, n_frames, tx, ty, ro.cos, ro.sin, fp.x, fp.y, fp.reach, cx, cy, res,
+                             index.sat, index.row_max, index.col_max, index.box)
         kernels.sweep_candidates(tx, ty, ro.cos, ro.sin, n_steps, *index, frame_of, cx, cy, res, fp.x, fp.y, fp.cx,
                                  fp.cy, fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max,
                                  ro.i_max, ro.c_obs, ro.status)
