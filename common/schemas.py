@@ -57,7 +57,9 @@ def _finite(msg: msgspec.Struct, *names: str) -> None:
 def _finite_arrays(msg: msgspec.Struct, *names: str) -> None:
     for name in names:
         values = getattr(msg, name)
-        if not all(map(math.isfinite, values)):
+        # The sum is finite when every value is (NaN and inf carry through it); only a sum that is not, or that
+        # overflowed, needs the value-by-value test (three times as slow: 6.5 against 2.1 us for 600 values).
+        if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
             i = next(i for i, v in enumerate(values) if not math.isfinite(v))
             raise ValueError(f"{type(msg).__name__}.{name}[{i}] = {values[i]!r} is not finite")
 

@@ -81,7 +81,7 @@ def status_msg(stamper: Stamper, out: PlanOutput, cycle_ns: int, active: bool, r
         c = d.candidates.costs
         cands = CandidateCosts(
             goal=c.goal.tolist(), heading=c.heading.tolist(), path=c.path.tolist(), obs=c.obs.tolist(),
-            total=[float(t) if np.isfinite(t) else -1.0 for t in c.total], feasible=c.feasible.tolist(),
+            total=np.where(np.isfinite(c.total), c.total, -1.0).tolist(), feasible=c.feasible.tolist(),
             steer_rate=d.candidates.rates.tolist(),
         )
     comp = None
