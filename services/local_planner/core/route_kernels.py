@@ -189,10 +189,20 @@ def route_tracks(  # pragma: no cover - compiled
     return s_q.shape[0]
 
 
+_WINDOW = 1  # route segments read first for a point, those just before its rollout step: the one before is the
+# nearest for 84 % of the 1000-candidate paper case's points, the next for the rest (2 or 3 measured slower)
+
+
 @nb.njit(cache=True, nogil=True)
 def _route_segments(ref_x, ref_y, last):  # pragma: no cover - compiled
-    """(5, last + 1): each segment k of the polyline of ref points 0..last+1 as its start, its (dx, dy) and
-    its squared length, for `_route_distance` (computed once per route, read for every point)."""
+    """The polyline of ref points 0..last+1, computed once per route and read for every point by
+    `hold_corridor`: (seg, boxes, frame).
+
+    seg (5, last + 1): each segment k as its start, its (dx, dy) and its squared length. frame (5,): point 0,
+    the unit direction of the chord from it to point last+1 ((1, 0) if none) and the largest |coordinate| of
+    the points (the scale of the rounding margin). boxes (8, last + 1), in that frame, the extents along and
+    across the chord (least, greatest) of points 0..k (rows 0-3: segments 0..k-1) and of points k..last
+    (rows 4-7: segments k..last-1, the ray left out); a non-finite point makes them infinite."""
     seg = np.empty((5, max(last + 1, 0)))
     for k in range(last + 1):
         ax = ref_x[k]
@@ -204,49 +214,91 @@ def _route_segments(ref_x, ref_y, last):  # pragma: no cover - compiled
         seg[2, k] = dx
         seg[3, k] = dy
         seg[4, k] = dx * dx + dy * dy
-    return seg
+    n = max(last + 1, 0)
+    boxes = np.empty((8, n))
+    frame = np.zeros(5)
+    if n == 0:
+        return seg, boxes, frame
+    ox = ref_x[0]
+    oy = ref_y[0]
+    ux = ref_x[last + 1] - ox
+    uy = ref_y[last + 1] - oy
+    chord = math.hypot(ux, uy)
+    if chord > 0.0 and chord < np.inf:
+        ux /= chord
+        uy /= chord
+    else:  # any direction bounds the points; this one only for want of a better
+        ux = 1.0
+        uy = 0.0
+    reach = 0.0  # a NaN point is in no segment of length (its squared length is NaN): left out
+    for k in range(last + 2):
+        reach = abs(ref_x[k]) if abs(ref_x[k]) > reach else reach
+        reach = abs(ref_y[k]) if abs(ref_y[k]) > reach else reach
+    frame[0] = ox
+    frame[1] = oy
+    frame[2] = ux
+    frame[3] = uy
+    frame[4] = reach
+    for k in range(n):
+        qx = ref_x[k] - ox
+        qy = ref_y[k] - oy
+        along = qx * ux + qy * uy
+        across = qy * ux - qx * uy
+        if abs(qx) < np.inf and abs(qy) < np.inf and abs(along) < np.inf and abs(across) < np.inf:
+            boxes[0, k] = boxes[1, k] = boxes[4, k] = boxes[5, k] = along
+            boxes[2, k] = boxes[3, k] = boxes[6, k] = boxes[7, k] = across
+        else:
+            boxes[0, k] = boxes[2, k] = boxes[4, k] = boxes[6, k] = -np.inf
+            boxes[1, k] = boxes[3, k] = boxes[5, k] = boxes[7, k] = np.inf
+    for k in range(1, n):
+        boxes[0, k] = min(boxes[0, k], boxes[0, k - 1])
+        boxes[1, k] = max(boxes[1, k], boxes[1, k - 1])
+        boxes[2, k] = min(boxes[2, k], boxes[2, k - 1])
+        boxes[3, k] = max(boxes[3, k], boxes[3, k - 1])
+    for k in range(n - 2, -1, -1):
+        boxes[4, k] = min(boxes[4, k], boxes[4, k + 1])
+        boxes[5, k] = max(boxes[5, k], boxes[5, k + 1])
+        boxes[6, k] = min(boxes[6, k], boxes[6, k + 1])
+        boxes[7, k] = max(boxes[7, k], boxes[7, k + 1])
+    return seg, boxes, frame
 
 
 @nb.njit(cache=True, nogil=True)
-def _route_distance(px, py, ref_x, ref_y, last, seg):  # pragma: no cover - compiled
-    """Distance of (px, py) to the polyline of ref points 0..last+1 (zero-length segments skipped), its last
-    segment, `last`, extended as a ray; -1 for `last` when no segment has a length: the distance to point 0.
-    `seg`: the polyline's segments (`_route_segments`).
+def _residual(px, py, ax, ay, dx, dy, seg2, ray):  # pragma: no cover - compiled
+    """(px, py) less its nearest point on the segment from (ax, ay) by (dx, dy), seg2 = dx^2 + dy^2 > 0 (or a
+    ray). The scan's clamps as selects, without its branches: t = 0 unless num > 0, else 1 if num >= seg2
+    (not on the ray), else num / seg2 clamped to [0, 1]; the division rounds monotonically, so the quotient
+    clamps to the same 0.0 or 1.0 where the scan skipped it, and no bit changes."""
+    num = (px - ax) * dx + (py - ay) * dy
+    q = num / (seg2 if seg2 > 0.0 else 1.0)  # a zero-length segment's result is discarded by the caller
+    t = q if q > 0.0 else 0.0
+    if not ray:
+        t = t if t < 1.0 else 1.0
+        t = 1.0 if num >= seg2 else t
+    t = t if num > 0.0 else 0.0
+    return px - (ax + t * dx), py - (ay + t * dy)
 
-    The nearest segment is found on squared distances; its distance is then numpy's hypot. A point before a
-    segment's start (or past a non-final one's end) is clamped there without the division: the quotient would
-    be clamped to the same 0.0 or 1.0 (the division rounds monotonically), so no bit changes."""
-    if last < 0:
-        return math.hypot(px - ref_x[0], py - ref_y[0])
-    best = np.inf
-    ex = 0.0
-    ey = 0.0
-    for k in range(last + 1):
-        seg2 = seg[4, k]
-        if not seg2 > 0.0:
-            continue
-        ax = seg[0, k]
-        ay = seg[1, k]
-        dx = seg[2, k]
-        dy = seg[3, k]
-        num = (px - ax) * dx + (py - ay) * dy
-        if not num > 0.0:
-            t = 0.0
-        elif k < last and num >= seg2:
-            t = 1.0
-        else:
-            t = num / seg2
-            t = t if t > 0.0 else 0.0
-            if k < last and not t < 1.0:
-                t = 1.0
-        rx = px - (ax + t * dx)
-        ry = py - (ay + t * dy)
-        d2 = rx * rx + ry * ry
-        if d2 < best:
-            best = d2
-            ex = rx
-            ey = ry
-    return math.hypot(ex, ey)
+
+@nb.njit(cache=True, nogil=True)
+def _beyond(along, across, a_lo, a_hi, c_lo, c_hi, margin, best):  # pragma: no cover - compiled
+    """Whether every point of the box [a_lo, a_hi] x [c_lo, c_hi] (along, across the route's chord) is provably
+    farther than sqrt(best) from the point at (along, across), so that no segment in it can have a squared
+    distance <= best as the scan computes it: the gaps to the box, each less `margin`, squared and summed,
+    less 1e-9 of that. Every rounding here and in a segment's squared distance is a few ulps of the
+    coordinates' magnitude (`margin` is 1e-9 of it, at least 1e-9) or of the result; a NaN gap counts 0."""
+    ga = 0.0
+    if a_lo - along > ga:
+        ga = a_lo - along
+    if along - a_hi > ga:
+        ga = along - a_hi
+    gc = 0.0
+    if c_lo - across > gc:
+        gc = c_lo - across
+    if across - c_hi > gc:
+        gc = across - c_hi
+    ga = ga - margin if ga > margin else 0.0
+    gc = gc - margin if gc > margin else 0.0
+    return (ga * ga + gc * gc) * (1.0 - 1e-9) > best
 
 
 @nb.njit(cache=True, nogil=True)
@@ -260,7 +312,16 @@ def hold_corridor(  # pragma: no cover - compiled
 ):
     """Stage 6's route corridor: the bound is the corridor, or where the vehicle is now plus the slack if it is
     outside; when no collision-free rollout stays within it, the least straying one plus the slack. Marks
-    the collision-free rollouts beyond the bound `off`; returns the bound."""
+    the collision-free rollouts beyond the bound `off`; returns the bound.
+
+    A point's distance to the route: to the polyline of ref points 0..last+1 (zero-length segments skipped),
+    its last segment, `last`, extended as a ray; with no segment of length, to point 0. The nearest segment
+    is the one with the least squared distance, the first of ties, as a scan of every segment in order finds
+    it (ties settled on the index, so the order of the visits changes no bit); its distance is numpy's hypot.
+    The scan reads the ray and the _WINDOW segments before the point's rollout step first, then walks down
+    and up from them while the segments left on that side are not `_beyond` the best so far (one test each
+    side, nearly always). Written out here, not in a function per point: a call that passes the arrays costs
+    two reference-count updates per array and point, more than the segments it saves (measured)."""
     h = n_horizon + 1
     stride = max(stride, 1)
     last = -1
@@ -269,24 +330,87 @@ def hold_corridor(  # pragma: no cover - compiled
         dy = ref_y[k + 1] - ref_y[k]
         if dx * dx + dy * dy > 0.0:
             last = k
-    seg = _route_segments(ref_x, ref_y, last)
-    bound = max(corridor_m, _route_distance(tx[0, 0], ty[0, 0], ref_x, ref_y, last, seg) + slack_m)
+    seg, boxes, frame = _route_segments(ref_x, ref_y, last)
+    w = min(_WINDOW, max(last, 0))
+    bound = corridor_m
     any_clear = False
     any_within = False
     least = np.inf
-    for i in range(tx.shape[0]):
-        if status[i] != clear:
+    for i in range(-1, tx.shape[0]):  # -1: the vehicle (rollout 0's point 0), for the bound
+        if i >= 0 and status[i] != clear:
             out_excursion[i] = np.nan
             continue
+        row = max(i, 0)
         e = -np.inf
         k = 0
         while True:
-            d = _route_distance(tx[i, k], ty[i, k], ref_x, ref_y, last, seg)
+            px = tx[row, k]
+            py = ty[row, k]
+            if last < 0:
+                d = math.hypot(px - ref_x[0], py - ref_y[0])
+            else:
+                ex, ey = _residual(px, py, seg[0, last], seg[1, last], seg[2, last], seg[3, last], seg[4, last], True)
+                best = ex * ex + ey * ey
+                chosen = last
+                if not best < np.inf:  # the scan takes no segment at inf or NaN
+                    best = np.inf
+                    chosen = -1
+                    ex = 0.0
+                    ey = 0.0
+                w0 = min(max(k - _WINDOW, 0), last - w)
+                for j in range(w0, w0 + w):
+                    seg2 = seg[4, j]
+                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
+                    d2 = rx * rx + ry * ry
+                    d2 = d2 if seg2 > 0.0 else np.nan
+                    if d2 < best or (d2 == best and j < chosen):
+                        best = d2
+                        chosen = j
+                        ex = rx
+                        ey = ry
+                qx = px - frame[0]
+                qy = py - frame[1]
+                along = qx * frame[2] + qy * frame[3]
+                across = qy * frame[2] - qx * frame[3]
+                margin = 1e-9 * (1.0 + abs(px) + abs(py) + frame[4])
+                for j in range(w0 - 1, -1, -1):  # segments 0..j: points 0..j+1
+                    if _beyond(along, across, boxes[0, j + 1], boxes[1, j + 1], boxes[2, j + 1], boxes[3, j + 1],
+                               margin, best):
+                        break
+                    seg2 = seg[4, j]
+                    if not seg2 > 0.0:
+                        continue
+                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
+                    d2 = rx * rx + ry * ry
+                    if d2 < best or (d2 == best and j < chosen):
+                        best = d2
+                        chosen = j
+                        ex = rx
+                        ey = ry
+                for j in range(w0 + w, last):  # segments j..last-1: points j..last
+                    if _beyond(along, across, boxes[4, j], boxes[5, j], boxes[6, j], boxes[7, j], margin, best):
+                        break
+                    seg2 = seg[4, j]
+                    if not seg2 > 0.0:
+                        continue
+                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
+                    d2 = rx * rx + ry * ry
+                    if d2 < best or (d2 == best and j < chosen):
+                        best = d2
+                        chosen = j
+                        ex = rx
+                        ey = ry
+                d = math.hypot(ex, ey)
+            if i < 0:
+                bound = max(corridor_m, d + slack_m)
+                break
             if d > e:
                 e = d
             if k == h - 1:
                 break
             k = min(k + stride, h - 1)
+        if i < 0:
+            continue
         out_excursion[i] = e
         any_clear = True
         if e <= bound:
