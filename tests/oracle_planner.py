@@ -92,12 +92,12 @@ def body_pixels(tile, cx_tile: float, cy_tile: float, res: float, c_x: float, c_
 
 
 def body_cells(corners: list[tuple[float, float]]) -> list[tuple[int, int]]:
-    """Every (row, col) the quadrilateral touches (docs/paper-readings.md, Stage 6): every cell whose closed
-    square meets it. Along whichever of rows and columns it spans fewer of (by columns when its v extent is the
-    larger): line by line, line r reads from the cell of the body's leftmost to that of its rightmost point with
-    r <= v <= r + 1, a point on a cell line reading the cells on both sides of it. Those points are its corners
-    in that band and its edges' crossings of the band's two lines; an edge counts from its lower-v end up to but
-    not at its upper-v end, so a line through a corner finds the corner itself."""
+    """Every (row, col) the quadrilateral covers (docs/paper-readings.md, Stage 6), along whichever of rows and
+    columns it spans fewer of (by columns when its v extent is the larger), line by line: row r reads from the
+    cell of the body's leftmost to that of its rightmost point with r <= v <= r + 1 (a column the same with u and
+    v exchanged). Those points are its corners in that band and its edges' crossings of the band's two lines; an
+    edge counts from its lower-v end up to but not at its upper-v end, so a line through a corner finds the
+    corner itself."""
     us, vs = [u for u, _ in corners], [v for _, v in corners]
     if max(vs) - min(vs) > max(us) - min(us):
         return [(row, col) for col, row in _line_cells([(v, u) for u, v in corners])]
@@ -109,14 +109,14 @@ def _line_cells(corners: list[tuple[float, float]]) -> list[tuple[int, int]]:
     edges = list(zip(corners, corners[1:] + corners[:1]))
     vs = [v for _, v in corners]
     cells = []
-    for row in range(math.ceil(min(vs)) - 1, math.floor(max(vs)) + 1):
+    for row in range(math.floor(min(vs)), math.floor(max(vs)) + 1):
         us = [u for u, v in corners if row <= v <= row + 1]
         for t in (row, row + 1):
             for a, b in edges:
                 (pu, pv), (qu, qv) = (a, b) if a[1] < b[1] else (b, a)
                 if pv <= t < qv:
                     us.append(pu + (t - pv) * ((qu - pu) / (qv - pv)))
-        cells.extend((row, col) for col in range(math.ceil(min(us)) - 1, math.floor(max(us)) + 1))
+        cells.extend((row, col) for col in range(math.floor(min(us)), math.floor(max(us)) + 1))
     return cells
 
 

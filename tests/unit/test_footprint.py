@@ -141,20 +141,21 @@ def sweep_pose(tile, x, y, cos_psi, sin_psi, fp_x, fp_y, column_table=True):
 
 
 @pytest.mark.parametrize("column_table", [True, False])
-def test_a_body_on_the_cell_lines_reads_the_cells_it_touches_along_rows_and_columns(column_table):
+def test_a_body_on_the_cell_lines_reads_the_same_rule_along_rows_and_along_columns(column_table):
     # 10 x 10 cells of 1 m centred on (0, 0): u = x + 5, v = 5 - y. A body 3 m long (l_x 0..3), 1 m wide.
     body = dict(fp_x=(0.0, 3.0, 3.0, 0.0), fp_y=(-0.5, -0.5, 0.5, 0.5), column_table=column_table)
-    # Facing east from (-3, 0.5): u 2..5, v 4..5, every edge on a cell line. It touches rows ceil(4) - 1 = 3 to
-    # floor(5) = 5 and columns ceil(2) - 1 = 1 to floor(5) = 5, corners included; swept by its 3 rows.
-    for (row, col), read in {(3, 1): True, (5, 5): True, (3, 3): True, (4, 1): True, (2, 1): False, (6, 5): False,
-                             (4, 6): False, (4, 0): False}.items():
+    # Facing east from (-3, 0.5): u 2..5, v 4..5, every edge on a cell line; swept by its rows, floor(4) = 4 to
+    # floor(5) = 5, each from the column of floor(2) = 2 to that of floor(5) = 5 (its edges on u = 5 and v = 5
+    # read the cells beyond them, those on u = 2 and v = 4 do not).
+    for (row, col), read in {(4, 2): True, (5, 5): True, (4, 5): True, (5, 2): True, (3, 3): False, (4, 1): False,
+                             (6, 5): False, (4, 6): False}.items():
         tile = np.zeros((10, 10), np.float32)
         tile[row, col] = 0.6
         assert sweep_pose(tile, -3.0, 0.5, 1.0, 0.0, **body) == (np.float32(0.6) if read else 0.0), (row, col)
-    # Facing north from (-2.5, -1): x -3..-2, y -1..2, so u 2..3, v 3..6: 3 rows tall, 1 column wide, swept by its
-    # columns: columns 1 to 3 and rows 2 to 6, the same rule.
-    for (row, col), read in {(2, 1): True, (6, 3): True, (4, 1): True, (2, 2): True, (1, 1): False, (7, 3): False,
-                             (4, 4): False, (4, 0): False}.items():
+    # Facing north from (-2.5, -1): x -3..-2, y -1..2, so u 2..3, v 3..6: 3 rows tall, 1 column wide, swept by
+    # its columns, floor(2) = 2 to floor(3) = 3, each from the row of floor(3) = 3 to that of floor(6) = 6.
+    for (row, col), read in {(3, 2): True, (6, 3): True, (6, 2): True, (3, 3): True, (2, 2): False, (3, 1): False,
+                             (7, 3): False, (4, 4): False}.items():
         tile = np.zeros((10, 10), np.float32)
         tile[row, col] = 0.6
         assert sweep_pose(tile, -2.5, -1.0, 0.0, 1.0, **body) == (np.float32(0.6) if read else 0.0), (row, col)

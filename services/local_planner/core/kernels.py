@@ -15,13 +15,12 @@ change is too large for it). The headings' cosines and sines are kept for the sw
 compute them again per point.
 
 The sweep (docs/paper-readings.md, Stage 6) reads every cell the body
-rectangle touches at a trajectory point, a line at a time: per tile row the
+rectangle covers at a trajectory point, a line at a time: per tile row the
 body's leftmost and rightmost point in that row give a column interval, and its
 maximum is two reads of a per-row range-maximum table, so a pose costs
 O(rows it spans), not O(cells it covers). A pose spanning more rows than
-columns (steep) is read by columns instead: the same code on the transposed
-tile, index and corners, through a per-column table; the rule (every cell whose
-closed square meets the body) is symmetric, so the orientation changes no cell.
+columns (steep) is read by columns instead: the same code and rule on the
+transposed tile, index and corners, through a per-column table.
 
 The tables are built per cycle only over the window of the tile the poses to be swept can reach
 (`index_region`: their bounding box grown by the body's reach), not the whole tile, the column table only
@@ -341,11 +340,11 @@ def _corner_in_row(u, v, r, lo, hi):  # pragma: no cover - compiled
 def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2, v2, u3,
                v3):  # pragma: no cover - compiled
     """c_k: the maximum over every cell of frame f the convex quadrilateral (pixel coordinates, corners in order)
-    touches; cells off the tile read 1.0. Row r reads columns ceil(lo) - 1..floor(hi), lo/hi the quadrilateral's
-    extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): every cell
-    whose closed square meets the body. From the index inside its window, from the tile outside it (`inside`:
-    every row interval is in the window and the tile, known before). The sweep of a steep pose calls it on the
-    transposed tile, index and corners (`sweep_candidates`): its rows are then the tile's columns."""
+    covers; cells off the tile read 1.0. Row r reads columns floor(lo)..floor(hi), lo/hi the quadrilateral's
+    extreme u over r <= v <= r + 1 (its corners there and its edges' crossings of the two row lines): from the
+    index inside its window, from the tile outside it (`inside`: every row interval is in the window and the
+    tile, known before). The sweep of a steep pose calls it on the transposed tile, index and corners
+    (`sweep_candidates`): its rows are then the tile's columns, and the rule the same along them."""
     rows = stack.shape[1]
     cols = stack.shape[2]
     br0 = box[0]
@@ -357,11 +356,10 @@ def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2
     bu, bv, bq, bk = _edge(u1, v1, u2, v2)
     cu, cv, cq, ck = _edge(u2, v2, u3, v3)
     du, dv, dq, dk = _edge(u3, v3, u0, v0)
-    # ceil(x) - 1 as -floor(-x) - 1 (the same integer): numba's ceil is a libm call, its floor is not.
-    r_first = -int(math.floor(-min(min(v0, v1), min(v2, v3)))) - 1
+    r_first = int(math.floor(min(min(v0, v1), min(v2, v3))))
     r_last = int(math.floor(max(max(v0, v1), max(v2, v3))))
     c_k = 0.0
-    # v = r_first is above every corner: no edge meets that line.
+    # v = r_first <= every corner's v: an edge meets that line only at a corner, which the corner checks read.
     lo_top, hi_top = math.inf, -math.inf
     for r in range(r_first, r_last + 1):
         t = float(r + 1)
@@ -376,7 +374,7 @@ def _body_cost(stack, row_max, sat, f, box, inside, level_of, u0, v0, u1, v1, u2
         lo, hi = _corner_in_row(u1, v1, r, lo, hi)
         lo, hi = _corner_in_row(u2, v2, r, lo, hi)
         lo, hi = _corner_in_row(u3, v3, r, lo, hi)
-        c0 = -int(math.floor(-lo)) - 1
+        c0 = int(math.floor(lo))
         c1 = int(math.floor(hi))
         if inside:
             q = r - br0
