@@ -1,4 +1,5 @@
-"""The row-by-row sweep (kernels.sweep_candidates over a kernels.TileIndex) against the oracle's cell-by-cell one.
+"""The line-by-line sweep (kernels.sweep_candidates over a kernels.TileIndex: rows, or columns for a steep pose)
+against the oracle's cell-by-cell one.
 
 Tiles with random blobs, gradients, NaN and 1.0 cells; tile centres anywhere; poses scattered over the tile
 and past its edges, some on exact cell lines and right angles, some repeated to the end (a rollout at rest);
@@ -9,7 +10,7 @@ itself): status, i_max, c_max and C_obs must equal the oracle's bit for bit ever
 are: every cell the body overlaps is read (a single obstacle cell collides exactly when the body overlaps it,
 up to a rounding margin), and never fewer than the paper's sample grid reads. The steep poses apart too: bodies
 within 23 deg of north or south, facing either way, on tall and wide tiles (a vehicle reversing into a bay,
-where a pose spans the most rows).
+where a pose spans the most rows: it is read by columns), over windows with and without the column table.
 """
 
 from __future__ import annotations

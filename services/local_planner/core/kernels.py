@@ -32,7 +32,7 @@ non-free cells (value != 0, NaN included). The body lies within `fp_r` of the
 footprint centre, so every cell it reads is in the pixel window of that disk
 (plus one cell of margin for rounding), and in that of the body's own bounding box (plus one cell), the
 tighter one near an obstacle: when either window is inside the indexed window and holds no non-free cell,
-c_k = 0.0 without the row sweep; any other case runs it, so results equal the full sweep bit for bit. A point
+c_k = 0.0 without the line sweep; any other case runs it, so results equal the full sweep bit for bit. A point
 whose pose and frame repeat the point before (a rollout come to rest) takes that point's c_k.
 
 A tile is a stack of frames (a time-indexed tile, core/frames.py; a one-frame tile is a stack of one), each
