@@ -91,7 +91,7 @@ def run_framed(c, levels: int, shortcut: bool, step_frame=None, region: bool = F
     out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
     kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index, step_frame, float(c["cx"]),
                              float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius, shortcut,
-                             float(c["peak"]), *out)
+                             float(c["peak"]), 1, *out)
     return out
 
 
@@ -118,7 +118,7 @@ def test_every_step_in_frame_zero_is_the_one_frame_sweep(c, shortcut):
     one = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
     kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index,
                              np.zeros(c["n_steps"], np.int64), float(c["cx"]), float(c["cy"]), float(c["res"]), fp.x,
-                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), *one)
+                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), 1, *one)
     framed = run_framed(c, fp.levels, shortcut, np.zeros(c["n_steps"], np.int64))
     assert [a.tobytes() for a in framed] == [b.tobytes() for b in one]
 

@@ -179,7 +179,7 @@ def run_sweep_kernel(c, shortcut: bool, region: bool = False):
     i_max, status = np.empty(n_c, np.int64), np.empty(n_c, np.int64)
     kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index, np.zeros(c["n_steps"], np.int64),
                              float(c["cx"]), float(c["cy"]), float(c["res"]), fp.x, fp.y, fp.cx, fp.cy, fp.radius,
-                             bool(shortcut), float(c["peak"]), c_max, i_max, c_obs, status)
+                             bool(shortcut), float(c["peak"]), 1, c_max, i_max, c_obs, status)
     return c_max, i_max, c_obs, status
 
 

@@ -114,7 +114,7 @@ def run_kernel(c, levels: int, shortcut: bool, box: tuple | None = None):
     fp = c["fp"]
     kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *index,
                              np.zeros(c["n_steps"], np.int64), float(c["cx"]), float(c["cy"]), float(c["res"]), fp.x,
-                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), *out)
+                             fp.y, fp.cx, fp.cy, fp.radius, shortcut, float(c["peak"]), 1, *out)
     return out
 
 
@@ -260,3 +260,34 @@ def test_never_fewer_cells_than_the_sample_grid(c):
                 continue  # a sample exactly on a cell line may round to either side of it
             body = oracle.point_cost(cells, c["cx"], c["cy"], res, x, y, psi, fp.x.tolist(), fp.y.tolist())
             assert body >= sample_grid_cost(cells, c["cx"], c["cy"], res, x, y, psi, grid_x, grid_y)
+
+
+@SETTINGS
+@given(sweep_scenes(), st.integers(2, 4))
+def test_grouped_sweep_answers_which_group_first_has_no_free_member(c, group):
+    """The blockage search's question (core/blockage.py): with the candidates in groups, each swept candidate
+    reads as without groups, the first group with no collision-free member is the same, and what the question
+    does not need (a group's members after its first free one, everything after that first group) is skipped."""
+    tile = np.ascontiguousarray(c["tile"])
+    fp = c["fp"]
+
+    def sweep(g):
+        n_c = c["tx"].shape[0]
+        out = np.empty(n_c), np.empty(n_c, np.int64), np.empty(n_c), np.empty(n_c, np.int64)
+        kernels.sweep_candidates(c["tx"], c["ty"], *trig(c["tpsi"]), c["n_steps"], *kernels.tile_index(tile, fp.levels),
+                                 np.zeros(c["n_steps"], np.int64), float(c["cx"]), float(c["cy"]), float(c["res"]),
+                                 fp.x, fp.y, fp.cx, fp.cy, fp.radius, True, float(c["peak"]), g, *out)
+        return out[3]
+
+    plain, grouped = sweep(1), sweep(group)
+    swept = grouped != kernels.STATUS_SKIPPED
+    assert np.array_equal(grouped[swept], plain[swept])
+    groups = [range(lo, min(lo + group, plain.shape[0])) for lo in range(0, plain.shape[0], group)]
+    first = next((j for j, g in enumerate(groups) if all(plain[i] != kernels.STATUS_FEASIBLE for i in g)), None)
+    for j, g in enumerate(groups):
+        if first is not None and j > first:
+            assert all(grouped[i] == kernels.STATUS_SKIPPED for i in g)
+            continue
+        free = [i for i in g if plain[i] == kernels.STATUS_FEASIBLE]
+        assert all(swept[i] for i in g if not free or i <= free[0])  # swept up to its first free member
+        assert all(not swept[i] for i in g if free and i > free[0])

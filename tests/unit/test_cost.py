@@ -25,7 +25,7 @@ def c_obs_of(point_costs, peak_threshold=0.5):
     i_max, status = np.empty(1, np.int64), np.empty(1, np.int64)
     fp = np.zeros(1)
     kernels.sweep_candidates(tx, ty, np.ones((1, n + 1)), np.zeros((1, n + 1)), n, *index, np.zeros(n, np.int64),
-                             0.0, 0.0, 1.0, fp, fp, 0.0, 0.0, 0.0, True, peak_threshold, c_max, i_max, c_obs, status)
+                             0.0, 0.0, 1.0, fp, fp, 0.0, 0.0, 0.0, True, peak_threshold, 1, c_max, i_max, c_obs, status)
     return float(c_max[0]), int(i_max[0]), float(c_obs[0]), int(status[0])
 
 

@@ -57,7 +57,7 @@ def sweep_one_point(tile, cx, cy, res, x, y, psi=0.0, fp_x=(0.0,), fp_y=(0.0,)):
     out = np.empty(1), np.empty(1, np.int64), np.empty(1), np.empty(1, np.int64)
     fx, fy = np.array(fp_x, float), np.array(fp_y, float)
     kernels.sweep_candidates(tx, ty, tc, ts, 1, *index, np.zeros(1, np.int64), cx, cy, res, fx, fy, 0.0, 0.0, 1.0,
-                             False, 0.5, *out)
+                             False, 0.5, 1, *out)
     c_max, _, _, status = out
     return float(c_max[0]), int(status[0])
 
@@ -136,7 +136,7 @@ def sweep_pose(tile, x, y, cos_psi, sin_psi, fp_x, fp_y, column_table=True):
     index.box[4] = int(column_table)
     out = np.empty(1), np.empty(1, np.int64), np.empty(1), np.empty(1, np.int64)
     kernels.sweep_candidates(tx, ty, tc, ts, 1, *index, np.zeros(1, np.int64), 0.0, 0.0, 1.0, np.array(fp_x, float),
-                             np.array(fp_y, float), 0.0, 0.0, 10.0, False, 0.5, *out)
+                             np.array(fp_y, float), 0.0, 0.0, 10.0, False, 0.5, 1, *out)
     return float(out[0][0])
 
 

@@ -40,7 +40,6 @@ from services.local_planner.core.inputs import TileIn
 from services.local_planner.core.path import PreparedPath
 
 MAX_OFFSETS = 21  # lateral offsets tried per route pose (odd: the centre line is one)
-POSES_PER_ROUND = 4  # route poses blocked on the centre line whose shifted footprints are swept at once
 COARSE_MAX_M = 1.0  # the longest step between route poses before refinement [m]
 CORRIDOR_STRIDE = 2  # rollout steps between corridor checks (0.2 s at 10 Hz)
 _ON_ROUTE = np.zeros(1)  # the offset of the centre-line check
@@ -138,7 +137,8 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
     so the window saves time and changes nothing else.
 
     The route itself first, every pose in one sweep: on a clear route that is all (the usual cycle). Then
-    every offset of the poses blocked on it, a few poses at a time in order along the route."""
+    the offsets of the poses blocked on it, in one sweep that stops at the first pose with none free and
+    skips a pose's offsets after its first free one (`kernels.sweep_candidates` with groups)."""
     cx, cy, res = float(tile.center_x), float(tile.center_y), float(tile.resolution_m)
     tx, ty, tc, ts = np.empty((4, s_q.shape[0], 2))  # one allocation: each a C-contiguous (n, 2) track array
     n = route_kernels.route_tracks(s_q, *route, _ON_ROUTE, shown[0], shown[1], cx, cy, tx, ty, tc, ts)
@@ -152,27 +152,30 @@ def _first_blocked(s_q: np.ndarray, route: tuple, shown: tuple[float, float], ti
         kernels.index_region(index.tiles, 0, 1, tx[:n], ty[:n], tc[:n], ts[:n], fp.x, fp.y, index_reach + corridor_m,
                              cx, cy, res, index.sat, index.row_max, index.col_max, index.box)
     n_off = offsets.shape[0]
-    for lo in range(0, blocked.shape[0], POSES_PER_ROUND):
-        poses = blocked[lo : lo + POSES_PER_ROUND]
-        sx, sy, sc, ss = np.empty((4, poses.shape[0] * n_off, 2))
-        route_kernels.route_tracks(s_q[poses], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, sc, ss)
-        free = _free(sx, sy, sc, ss, tile, index, fp).reshape(poses.shape[0], n_off).any(axis=1)
-        if not free.all():
-            i = int(poses[np.argmin(free)])
-            return i, float(tx[i, 0]), float(ty[i, 0])
-    return -1, math.nan, math.nan
+    if blocked.shape[0] == 0:
+        return -1, math.nan, math.nan
+    free = np.zeros(blocked.shape[0], np.bool_)  # no offset to try (a corridor of no width): blocked
+    if n_off > 0:
+        sx, sy, sc, ss = np.empty((4, blocked.shape[0] * n_off, 2))
+        route_kernels.route_tracks(s_q[blocked], *route, offsets, math.inf, math.inf, cx, cy, sx, sy, sc, ss)
+        free = _free(sx, sy, sc, ss, tile, index, fp, n_off).reshape(blocked.shape[0], n_off).any(axis=1)
+    if free.all():
+        return -1, math.nan, math.nan
+    i = int(blocked[np.argmin(free)])  # the first with no free offset (those after it were not swept)
+    return i, float(tx[i, 0]), float(ty[i, 0])
 
 
 def _free(tx: np.ndarray, ty: np.ndarray, tc: np.ndarray, ts: np.ndarray, tile: TileIn, index: kernels.TileIndex,
-          fp: Footprint) -> np.ndarray:
+          fp: Footprint, group: int = 1) -> np.ndarray:
     """Per one-step track (`route_kernels.route_tracks`): the footprint on its pose touches no cell >= 1.0 of
-    frame 0, by the stage 6 sweep itself."""
+    frame 0, by the stage 6 sweep itself; with `group` > 1 only as far as the first group of that many tracks
+    with none free, and a group's tracks after its first free one not swept (False, as not asked)."""
     n = tx.shape[0]
     c_max, c_obs = np.empty((2, n))
     i_max, status = np.empty((2, n), np.int64)
     kernels.sweep_candidates(tx, ty, tc, ts, 1, *index, _FRAME_0, float(tile.center_x), float(tile.center_y),
-                             float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius, True, 1.0, c_max, i_max,
-                             c_obs, status)
+                             float(tile.resolution_m), fp.x, fp.y, fp.cx, fp.cy, fp.radius, True, 1.0, int(group),
+                             c_max, i_max, c_obs, status)
     return status == kernels.STATUS_FEASIBLE
 
 

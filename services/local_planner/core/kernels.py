@@ -51,6 +51,7 @@ import numpy as np
 STATUS_FEASIBLE = 0
 STATUS_COLLISION = 1  # some footprint cell >= 1.0 (or off the tile, or NaN)
 STATUS_OFF_CORRIDOR = 2  # set after the sweep: the rollout leaves the route corridor (core/blockage.py)
+STATUS_SKIPPED = 3  # not swept: a member of its group was collision-free, or a whole group before it was not
 
 # Taylor coefficients of sin(h) and cos(h): for |h| <= ROTATION_MAX_RAD the first omitted terms are at most
 # 3e-18 relative (h^11 / 11!, h^12 / 12!), so a step's rotation is correct to the last bit or two.
@@ -515,9 +516,14 @@ def sweep_candidates(  # pragma: no cover - compiled
     fp_x, fp_y,                     # footprint points, rear-axle frame [m]: the body is the rectangle they span
     fp_cx, fp_cy, fp_r,             # footprint disk: centre and radius [m]
     use_shortcut, peak_threshold,
+    group,                          # > 1: the blockage search's groups of candidates (one route pose's offsets)
     out_cmax, out_imax, out_cobs, out_status,  # (Nc,)
 ):
-    """Stage 6 sweep: c_k = max over the body's cells in its step's frame, hard cut at 1.0, C_obs (VI-B, VI-D)."""
+    """Stage 6 sweep: c_k = max over the body's cells in its step's frame, hard cut at 1.0, C_obs (VI-B, VI-D).
+
+    With `group` > 1 the candidates are consecutive groups of that many, and only which group first has no
+    collision-free member is asked (core/blockage.py): a group's members after a collision-free one, and every
+    candidate after a group with none, are not swept (STATUS_SKIPPED); the others exactly as without groups."""
     rows = tiles.shape[1]
     cols = tiles.shape[2]
     levels = row_max.shape[1] // rows
@@ -543,7 +549,18 @@ def sweep_candidates(  # pragma: no cover - compiled
         box_t[1] = box[0]
         box_t[2] = box[3]
         box_t[3] = box[2]
+    group_free = False  # a member of the current group was collision-free
+    done = False  # a whole group collided: nothing after it is asked
     for i in range(traj_x.shape[0]):
+        if group > 1:
+            if i % group == 0:
+                group_free = False
+            if done or group_free:
+                out_status[i] = STATUS_SKIPPED
+                out_imax[i] = 0
+                out_cmax[i] = np.nan
+                out_cobs[i] = 1.0
+                continue
         c_max = -1.0
         i_max = 0
         c_sum = 0.0
@@ -625,6 +642,9 @@ def sweep_candidates(  # pragma: no cover - compiled
             c_sum += c_k
         out_status[i] = status
         out_imax[i] = i_max
+        if group > 1:
+            group_free = status == STATUS_FEASIBLE
+            done = not group_free and (i % group == group - 1 or i == traj_x.shape[0] - 1)
         if status != STATUS_FEASIBLE:
             out_cmax[i] = c_max
             out_cobs[i] = 1.0
@@ -660,4 +680,4 @@ def warm_up() -> None:
                      index.col_max, index.box)
         index_box(frames, 0, 2, index.sat, index.row_max, index.col_max, index.box)
         sweep_candidates(tx, ty, tc, ts, n, *index, np.zeros(n, np.int64), 0.0, 0.0, 0.1, fp, fp, 0.0, 0.0, 0.0,
-                         True, 0.5, *outs)
+                         True, 0.5, 1, *outs)

@@ -597,7 +597,7 @@ class Planner:
         kernels.index_region(index.tiles, 0, n_frames, tx, ty, ro.cos, ro.sin, fp.x, fp.y, fp.reach, cx, cy, res,
                              index.sat, index.row_max, index.col_max, index.box)
         kernels.sweep_candidates(tx, ty, ro.cos, ro.sin, n_steps, *index, frame_of, cx, cy, res, fp.x, fp.y, fp.cx,
-                                 fp.cy, fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), ro.c_max,
+                                 fp.cy, fp.radius, bool(opt.sdf_shortcut), float(opt.peak_threshold), 1, ro.c_max,
                                  ro.i_max, ro.c_obs, ro.status)
         # The corridor: a vehicle already outside it (a detour's end, a localization jump) may keep its
         # deviation, never grow it, so it can always steer back; it never empties the candidates by itself.
