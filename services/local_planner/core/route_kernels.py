@@ -280,6 +280,20 @@ def _residual(px, py, ax, ay, dx, dy, seg2, ray):  # pragma: no cover - compiled
 
 
 @nb.njit(cache=True, nogil=True)
+def _nearer(px, py, ax, ay, dx, dy, seg2, j, best, chosen, ex, ey):  # pragma: no cover - compiled
+    """The nearest segment so far once segment j (from (ax, ay) by (dx, dy), seg2 = its squared length) is read:
+    (squared distance, index, residual), the first of equal squared distances; a segment of no length (or NaN)
+    is never taken. Scalars only: a call passing the arrays would count their references each time."""
+    if not seg2 > 0.0:
+        return best, chosen, ex, ey
+    rx, ry = _residual(px, py, ax, ay, dx, dy, seg2, False)
+    d2 = rx * rx + ry * ry
+    if d2 < best or (d2 == best and j < chosen):
+        return d2, j, rx, ry
+    return best, chosen, ex, ey
+
+
+@nb.njit(cache=True, nogil=True)
 def _beyond(along, across, a_lo, a_hi, c_lo, c_hi, margin, best):  # pragma: no cover - compiled
     """Whether every point of the box [a_lo, a_hi] x [c_lo, c_hi] (along, across the route's chord) is provably
     farther than sqrt(best) from the point at (along, across), so that no segment in it can have a squared
@@ -359,15 +373,8 @@ def hold_corridor(  # pragma: no cover - compiled
                     ey = 0.0
                 w0 = min(max(k - _WINDOW, 0), last - w)
                 for j in range(w0, w0 + w):
-                    seg2 = seg[4, j]
-                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
-                    d2 = rx * rx + ry * ry
-                    d2 = d2 if seg2 > 0.0 else np.nan
-                    if d2 < best or (d2 == best and j < chosen):
-                        best = d2
-                        chosen = j
-                        ex = rx
-                        ey = ry
+                    best, chosen, ex, ey = _nearer(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg[4, j], j,
+                                                   best, chosen, ex, ey)
                 qx = px - frame[0]
                 qy = py - frame[1]
                 along = qx * frame[2] + qy * frame[3]
@@ -377,29 +384,13 @@ def hold_corridor(  # pragma: no cover - compiled
                     if _beyond(along, across, boxes[0, j + 1], boxes[1, j + 1], boxes[2, j + 1], boxes[3, j + 1],
                                margin, best):
                         break
-                    seg2 = seg[4, j]
-                    if not seg2 > 0.0:
-                        continue
-                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
-                    d2 = rx * rx + ry * ry
-                    if d2 < best or (d2 == best and j < chosen):
-                        best = d2
-                        chosen = j
-                        ex = rx
-                        ey = ry
+                    best, chosen, ex, ey = _nearer(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg[4, j], j,
+                                                   best, chosen, ex, ey)
                 for j in range(w0 + w, last):  # segments j..last-1: points j..last
                     if _beyond(along, across, boxes[4, j], boxes[5, j], boxes[6, j], boxes[7, j], margin, best):
                         break
-                    seg2 = seg[4, j]
-                    if not seg2 > 0.0:
-                        continue
-                    rx, ry = _residual(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg2, False)
-                    d2 = rx * rx + ry * ry
-                    if d2 < best or (d2 == best and j < chosen):
-                        best = d2
-                        chosen = j
-                        ex = rx
-                        ey = ry
+                    best, chosen, ex, ey = _nearer(px, py, seg[0, j], seg[1, j], seg[2, j], seg[3, j], seg[4, j], j,
+                                                   best, chosen, ex, ey)
                 d = math.hypot(ex, ey)
             if i < 0:
                 bound = max(corridor_m, d + slack_m)
