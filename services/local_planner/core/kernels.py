@@ -626,8 +626,9 @@ def sweep_candidates(  # pragma: no cover - compiled
                 v2 = (half_h - (y + spsi * x_hi + cpsi * y_hi - tile_cy)) / res
                 u3 = (x + cpsi * x_lo - spsi * y_hi - tile_cx + half_w) / res
                 v3 = (half_h - (y + spsi * x_lo + cpsi * y_hi - tile_cy)) / res
-                # Swept along whichever of rows and columns it spans fewer of (a steep pose by columns): the
-                # same cells either way (docs/paper-readings.md, Stage 6), fewer lines.
+                # Swept along whichever of rows and columns it spans fewer of (a steep pose by columns), the row
+                # rule along those lines (docs/paper-readings.md, Stage 6): fewer lines, the same cells but where
+                # a corner lies exactly on a cell line.
                 if max(max(v0, v1), max(v2, v3)) - min(min(v0, v1), min(v2, v3)) > (
                         max(max(u0, u1), max(u2, u3)) - min(min(u0, u1), min(u2, u3))):
                     c_k = _body_cost(tiles_t, col_max, sat_t, f, box_t, inside and box[4] == 1, level_of, v0, u0, v1,
