@@ -22,7 +22,7 @@ reads its own frame.
 
 Prints p50/p99/max per stage and per cycle and the process's peak memory;
 `--json` prints one JSON object per case (one line each). The tile is indexed
-from scratch each cycle (its row maxima and summed-area table are rebuilt
+from scratch each cycle (its range-maximum tables and summed-area table are rebuilt
 inside the cycle, as they would be for a fresh 10 Hz tile).
 
 `--reference` also times, in the same run and interleaved cycle by cycle, a

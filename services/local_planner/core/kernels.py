@@ -62,6 +62,7 @@ ROTATION_MAX_RAD = 0.1  # larger heading changes per step take libm's cos and si
 # on the parking garage's reversing cycles: 6-7 ns a line, 0.2-0.4 ns a cell and level): `index_region` builds
 # the column table when the steep poses save more than that.
 COLUMN_TABLE_LINE_COST = 20.0
+COLUMN_TABLE_SAMPLE = 4  # `index_region` estimates the steep poses' saving from every fourth point of a track
 
 
 class TileIndex(NamedTuple):
@@ -228,9 +229,6 @@ def index_region(  # pragma: no cover - compiled
     x_hi = -np.inf
     y_lo = np.inf
     y_hi = -np.inf
-    # Lines a pose sweeps by columns instead of rows saves: its rows minus its columns, (|s| - |c|)(L - W) / res.
-    aspect = ((fp_x.max() - fp_x.min()) - (fp_y.max() - fp_y.min())) / res
-    saved = 0.0
     for i in range(xs.shape[0]):
         for k in range(xs.shape[1]):
             x = xs[i, k]
@@ -239,7 +237,18 @@ def index_region(  # pragma: no cover - compiled
             x_hi = max(x_hi, x)
             y_lo = min(y_lo, y)
             y_hi = max(y_hi, y)
+    # Lines a pose sweeps by columns instead of rows saves: its rows minus its columns, (|s| - |c|)(L - W) / res;
+    # estimated from every COLUMN_TABLE_SAMPLE-th point of each track, scaled to them all (speed only: summing
+    # every point added 1.7 us to the paper case's index build, every fourth 1.0 us).
+    aspect = ((fp_x.max() - fp_x.min()) - (fp_y.max() - fp_y.min())) / res
+    saved = 0.0
+    sampled = 0
+    for i in range(xs.shape[0]):
+        for k in range(0, xs.shape[1], COLUMN_TABLE_SAMPLE):
             saved += max((abs(ss[i, k]) - abs(cs[i, k])) * aspect, 0.0)
+            sampled += 1
+    if sampled > 0:
+        saved *= xs.shape[0] * xs.shape[1] / sampled
     half_w = cols * res / 2.0
     half_h = rows * res / 2.0
     r0 = rows

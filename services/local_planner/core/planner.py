@@ -473,7 +473,7 @@ class Planner:
         return int(min(n_horizon, max(math.ceil(t_s / dt), math.ceil(0.5 / dt))))
 
     def _tile_index(self, tile: TileIn) -> kernels.TileIndex:
-        """The buffers of the tile as the sweep reads it (its frames, their row maxima and free-cell integrals),
+        """The buffers of the tile as the sweep reads it (its frames, their range maxima and free-cell integrals),
         unbuilt: the blockage search builds frame 0 over the window its route poses reach (it reads the tile as
         it is now), stage 6 the frames its steps read over the window its rollouts reach (`_select`)."""
         stack = kernels.as_stack(np.ascontiguousarray(tile.data)) if tile.frames is None else tile.frames
